@@ -14,7 +14,9 @@ from typing import Any
 def _fmt_interval(low: float | None, high: float | None, low_open: bool, high_open: bool) -> str:
     lo = "-inf" if low is None else f"{low:g}"
     hi = "inf" if high is None else f"{high:g}"
-    return f"{'(' if low_open or low is None else '['}{lo}, {hi}{')' if high_open or high is None else ']'}"
+    left = "(" if low_open or low is None else "["
+    right = ")" if high_open or high is None else "]"
+    return f"{left}{lo}, {hi}{right}"
 
 
 def check_real(
@@ -25,10 +27,12 @@ def check_real(
     high: float | None = None,
     low_open: bool = True,
     high_open: bool = True,
+    allow_inf: bool = False,
 ) -> float:
     """Return ``value`` as a finite float inside the interval, or raise ``ValueError``.
 
-    ``low_open``/``high_open`` say whether the bound itself is excluded.
+    ``low_open``/``high_open`` say whether the bound itself is excluded; ``allow_inf``
+    admits ±inf when the interval contains it.
 
     >>> check_real("chi", 0.3, low=0.0, high=1.0)
     0.3
@@ -41,8 +45,10 @@ def check_real(
     try:
         x = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} = {value!r} is not a real number; allowed range {interval}") from None
-    if not math.isfinite(x):
+        raise ValueError(
+            f"{name} = {value!r} is not a real number; allowed range {interval}"
+        ) from None
+    if math.isnan(x) or (math.isinf(x) and not allow_inf):
         raise ValueError(f"{name} = {x:g} is not finite; allowed range {interval}")
     bad_low = low is not None and (x <= low if low_open else x < low)
     bad_high = high is not None and (x >= high if high_open else x > high)

@@ -7,21 +7,254 @@ code 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
+from typing import Any, NoReturn
+
+from pydantic import ValidationError
 
 from ptirl import __version__
+from ptirl.design import (
+    DesignParameters,
+    DesignResult,
+    design,
+    format_validation_error,
+    load_design_parameters,
+)
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse exits with code 2 on bad usage already; keep its one-line style."""
+    """argparse exits with code 2 on bad usage already; keep its one-line style.
+
+    Only the ``prog: error: message`` line is printed, not the usage block, so a bad flag
+    reads like every other input error.
+    """
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="ptirl", description=__doc__.splitlines()[0] if __doc__ else None)
     parser.add_argument("--version", action="version", version=f"ptirl {__version__}")
-    parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_design_parser(subparsers)
+    _add_run_parser(subparsers)
     return parser
+
+
+# --------------------------------------------------------------------------- design
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def _add_design_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """``ptirl design``: gains and bounds from the deadline (Section V of the paper)."""
+    p = subparsers.add_parser(
+        "design",
+        help="compute the deadline allocation, lambda_x and the critic gain alpha_c",
+        description="Offline predefined-time design: from the deadline T_p to T_W, T_X, "
+        "lambda_x (eq:lambda_x) and alpha_c (eq:alpha_practical, eq:alpha_closed). "
+        "Precedence: defaults < --config file < flags.",
+    )
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        default=None,
+        help="TOML file with the parameters at the top level or in a [design] table",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    group = p.add_argument_group("design parameters (defaults: the paper's Section VI)")
+    for name, field in DesignParameters.model_fields.items():
+        # Values stay strings here: the model parses and validates them, so every bad value
+        # gets the same one-line message naming the parameter and its allowed range.
+        group.add_argument(
+            _flag(name),
+            dest=name,
+            default=None,
+            metavar="INT" if field.annotation is int else "X",
+            help=f"{field.description} [default: {field.default}]".replace("%", "%%"),
+        )
+    p.set_defaults(handler=_run_design)
+    return p
+
+
+def _run_design(args: argparse.Namespace) -> int:
+    overrides = {
+        name: getattr(args, name)
+        for name in DesignParameters.model_fields
+        if getattr(args, name) is not None
+    }
+    try:
+        params = load_design_parameters(args.config, **overrides)
+    except ValidationError as exc:
+        raise ValueError(format_validation_error(exc)) from None
+    result = design(params)
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=2))
+    else:
+        print(format_design_table(result))
+    return 0
+
+
+def _g(x: float) -> str:
+    return f"{x:.7g}"
+
+
+_RHO_TERMS = {
+    "derivative": "derivative term 2^(g1-1) L_Vdot^(-(1-g1)/2)",
+    "energy": "energy term 4^(g1-1) T^(1-g1) Ibar_x^((g1-1)/2)",
+}
+_LAMBDA_TERMS = {
+    "low": "low-power term Lambda_X/(c_x1 rho)",
+    "high": "high-power term 2^(nu-1) Lambda_X/(c_x2 T^(1-nu))",
+}
+_ALPHA_TERMS = {
+    "critic": "critic deadline, eq:alpha_practical",
+    "closed_loop_low": "closed loop low power, eq:alpha_closed (1st)",
+    "closed_loop_high": "closed loop high power, eq:alpha_closed (2nd)",
+}
+
+
+def format_design_table(r: DesignResult) -> str:
+    """An aligned table of a :class:`~ptirl.design.DesignResult`: symbol, value, unit, source."""
+    rows: list[tuple[str, str, str, str]] = [
+        ("T_p", _g(r.T_p), "s", "deadline (input)"),
+        ("T_E", _g(r.T_E), "s", "informativity time (input)"),
+        ("T", _g(r.T), "s", "integral window (input)"),
+        ("T_W", _g(r.T_W), "s", "critic horizon, eq:deadline_allocation"),
+        ("T_X", _g(r.T_X), "s", "closed-loop horizon, eq:deadline_allocation"),
+        ("mu", _g(r.mu), "-", "(gamma1+1)/2"),
+        ("nu", _g(r.nu), "-", "(gamma2+1)/2"),
+        ("C_mu_nu", _g(r.C_mu_nu), "-", "eq:C_mu_nu_closed_loop"),
+        ("Lambda_X", _g(r.Lambda_X), "1/s", "eq:Lambda_X"),
+        ("Ibar_x", _g(r.Ibar_x), "-", "eq:Ibar_x"),
+        ("rho_gamma1_T", _g(r.rho_gamma1_T), "-", "eq:rho_state_window"),
+        ("  binding", r.rho_binding, "", _RHO_TERMS[r.rho_binding]),
+        ("c_x1", _g(r.c_x1), "-", "kappa1 c_bar^-gamma1, rem:cost_induced_fixed_time"),
+        ("c_x2", _g(r.c_x2), "-", "kappa2 c_bar^-nu, rem:cost_induced_fixed_time"),
+        ("lambda_x[low]", _g(r.lambda_x_bounds["low"]), "-", "eq:lambda_x, 1st term"),
+        ("lambda_x[high]", _g(r.lambda_x_bounds["high"]), "-", "eq:lambda_x, 2nd term"),
+        ("lambda_x", _g(r.lambda_x), "-", "eq:lambda_x (max)"),
+        ("  binding", r.lambda_binding, "", _LAMBDA_TERMS[r.lambda_binding]),
+        ("alpha_exact", _g(r.alpha_exact), "-", "eq:alpha_exact (zero-residual case)"),
+        ("alpha[critic]", _g(r.alpha_bounds["critic"]), "-", "eq:alpha_practical"),
+        (
+            "alpha[closed_loop_low]",
+            _g(r.alpha_bounds["closed_loop_low"]),
+            "-",
+            "eq:alpha_closed, 1st term",
+        ),
+        (
+            "alpha[closed_loop_high]",
+            _g(r.alpha_bounds["closed_loop_high"]),
+            "-",
+            "eq:alpha_closed, 2nd term",
+        ),
+        ("alpha_c", _g(r.alpha_c), "-", "max of the three bounds"),
+        ("  binding", r.alpha_binding, "", _ALPHA_TERMS[r.alpha_binding]),
+        ("C1", _g(r.C1), "1/s", "eq:C1_C2"),
+        ("C2", _g(r.C2), "1/s", "eq:C1_C2"),
+        ("critic time bound", _g(r.critic_time_bound), "s", "<= T_W, eq:Gamma_time_bound"),
+        (
+            "closed-loop time bound",
+            _g(r.closed_loop_time_bound),
+            "s",
+            "<= T_X, eq:Gamma_time_bound",
+        ),
+        ("sigma_min", _g(r.sigma_min), "-", "replay stack (input)"),
+        ("sigma_req", _g(r.sigma_req), "-", "informativity threshold, eq:richness"),
+        ("informative", "yes" if r.informative else "NO", "", "sigma_min >= sigma_req"),
+        ("k", str(r.k), "-", "replay-stack size"),
+        ("N", str(r.N), "-", "basis size"),
+    ]
+    header = ("symbol", "value", "unit", "source")
+    widths = [max(len(row[i]) for row in [header, *rows]) for i in range(3)]
+    lines = [f"ptirl design: deadline T_p = {_g(r.T_p)} s", ""]
+    for sym, val, unit, src in [header, *rows]:
+        lines.append(f"{sym:<{widths[0]}}  {val:>{widths[1]}}  {unit:<{widths[2]}}  {src}".rstrip())
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- run
+
+
+def _add_run_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """``ptirl run SCENARIO``: one complete experiment."""
+    p = subparsers.add_parser(
+        "run",
+        help="run one scenario (a built-in name or a TOML file) and write its results",
+        description="Run one experiment: design the gains from the deadline, collect the data, "
+        "simulate the learning closed loop, and write summary.json, trajectory.npz and figures. "
+        "Built-in scenarios: paper-tp2.2, paper-tp10.",
+    )
+    p.add_argument("scenario", help="built-in scenario name or path to a scenario TOML file")
+    p.add_argument(
+        "--out", metavar="DIR", default=None, help="results directory [default: runs/NAME]"
+    )
+    p.add_argument("--force", action="store_true", help="overwrite an existing results directory")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.set_defaults(handler=_run_run)
+    return p
+
+
+def _progress(msg: str) -> None:
+    print(f"[ptirl] {msg}", file=sys.stderr, flush=True)
+
+
+def _run_run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ptirl.experiments.runner import run_scenario
+    from ptirl.experiments.scenario import load_scenario
+    from ptirl.results import write_json, write_npz, write_results
+
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("runs") / scenario.name
+    if out.exists() and not args.force:
+        raise ValueError(f"output directory {out} exists; pass --force to overwrite it")
+    _progress(f"scenario {scenario.name}: deadline T_p = {scenario.design.deadline:g} s")
+    result = run_scenario(scenario, progress=_progress)
+    summary = result.summary()
+
+    def writer(tmp: Path) -> None:
+        write_json(tmp / "summary.json", summary)
+        write_npz(tmp / "trajectory.npz", result.trajectory.arrays())
+        (tmp / "scenario.json").write_text(scenario.model_dump_json(indent=2), encoding="utf-8")
+        if not args.no_figures:
+            from ptirl.plotting import save_run_figures
+
+            save_run_figures(
+                tmp,
+                result.trajectory,
+                labels=result.basis_labels,
+                u_bar=scenario.game.u_bar,
+                deadline=result.design.T_p,
+                r_x=scenario.simulation.r_x,
+                sigma_req=scenario.design.sigma_req,
+                bank_sigma=result.metrics["sigma_min"] if scenario.learner.data == "bank" else None,
+            )
+
+    write_results(out, force=args.force, writer=writer)
+    m = result.metrics
+    print(
+        f"{scenario.name}: status {result.status}"
+        + (f" ({result.reason})" if result.reason else "")
+    )
+    for key in (
+        "state_norm_at_deadline",
+        "entry_time",
+        "max_abs_u",
+        "final_state_norm",
+        "sigma_min",
+        "cond",
+    ):
+        print(f"  {key:24s} {m[key]}")
+    print(f"results in {out}")
+    return 0 if result.status == "ok" else 2
 
 
 def main(argv: Sequence[str] | None = None) -> int:
