@@ -1,0 +1,130 @@
+"""Benchmark: one ``paper-tp2.2`` run (12 s at dt = 1e-3) in ptirl's compiled loop, against
+the same closed loop in a plain NumPy loop (``numpy_reference.py``).
+
+Reports compilation time, wall time after compilation, per-step cost and steps per second.
+Times are medians of ``--repeat`` runs; compare ratios measured in one invocation (these
+machines are shared and noisy). The NumPy loop is timed on ``--numpy-seconds`` simulated
+seconds and scaled to 12 s (its cost per step is constant).
+
+    python benchmarks/bench_simulate.py [--repeat 3] [--numpy-seconds 1.0] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import ptirl._jax  # noqa: F401
+
+# isort: split
+import jax
+import jax.numpy as jnp
+
+from ptirl.experiments import runner as R
+from ptirl.experiments.protocol import build_stack
+from ptirl.experiments.scenario import BUILTIN
+from ptirl.learner import IRLController
+from ptirl.signals import PaperAttack, PaperDisturbance
+from ptirl.simulate import make_simulator
+
+sys.path.insert(0, str(Path(__file__).parent))
+import numpy_reference
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--numpy-seconds", type=float, default=1.0)
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+
+    sc = BUILTIN["paper-tp2.2"]
+    plant = R.build_plant(sc)
+    basis = R.build_basis(sc, plant.n_state)
+    res = R._design(sc.design, n_basis=basis.size)
+    game = R.build_game(sc, plant, res.lambda_x)
+    dt, horizon = sc.simulation.dt, sc.simulation.horizon
+    n_steps = round(horizon / dt)
+    ctrl = IRLController(
+        basis=basis,
+        game=game,
+        input_map=plant.input_map,
+        disturbance_map=plant.disturbance_map,
+        critic=R.build_critic(sc, res),
+        dt=dt,
+        window_steps=round(sc.design.window / dt),
+    )
+    # A stable fixed start so that both loops run the whole 12 s (the default protocol's
+    # outcome is not what is timed here).
+    w0 = jnp.asarray([3.0, 0.5, 0.2, 0.1, 2.0, 0.1, 0.2, 0.4, 0.05, 0.3])
+    stack = build_stack(
+        plant,
+        ctrl,
+        w0,
+        k=sc.design.stack_size,
+        n_windows=600,
+        radius=1.0,
+        rng=np.random.default_rng(0),
+    )
+    x0 = jnp.asarray(sc.simulation.x0)
+    state0 = ctrl.init(w0, stack)
+
+    t0 = time.perf_counter()
+    run = make_simulator(
+        plant, ctrl, attack=PaperAttack(), disturbance=PaperDisturbance(), n_steps=n_steps
+    )
+    compiled = run.lower(x0, state0).compile()
+    t_compile = time.perf_counter() - t0
+    walls = []
+    for _ in range(args.repeat):
+        t1 = time.perf_counter()
+        out = compiled(x0, state0)
+        jax.block_until_ready(out)
+        walls.append(time.perf_counter() - t1)
+    wall = statistics.median(walls)
+
+    n_np = round(args.numpy_seconds / dt)
+    t2 = time.perf_counter()
+    numpy_reference.run(
+        np.asarray(x0),
+        np.asarray(w0),
+        np.asarray(stack.omega),
+        np.asarray(stack.target),
+        lambda_x=res.lambda_x,
+        alpha=res.alpha_c,
+        n_steps=n_np,
+    )
+    np_per_step = (time.perf_counter() - t2) / (n_np + 1)
+
+    report = {
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "cpus": jax.local_device_count(),
+        "device": str(jax.devices()[0]),
+        "jax": jax.__version__,
+        "steps": n_steps + 1,
+        "basis_size": basis.size,
+        "stack_size": sc.design.stack_size,
+        "compile_s": t_compile,
+        "wall_after_compile_s": wall,
+        "wall_runs_s": walls,
+        "per_step_us": wall / (n_steps + 1) * 1e6,
+        "steps_per_s": (n_steps + 1) / wall,
+        "numpy_per_step_us": np_per_step * 1e6,
+        "numpy_12s_estimate_s": np_per_step * (n_steps + 1),
+        "speedup_vs_numpy": np_per_step * (n_steps + 1) / wall,
+    }
+    for key, val in report.items():
+        print(f"{key:24s} {val if not isinstance(val, float) else f'{val:.4g}'}")
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()

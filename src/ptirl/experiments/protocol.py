@@ -1,0 +1,143 @@
+"""Data protocols: the data bank of short excitation windows and offline policy iteration.
+
+The paper's App. B allows a bank of measured windows collected *before* online learning
+across the operating domain Ω. Here each bank window is a short experiment of length
+``T`` started from a state sampled in Ω, run under the current learned policy plus a
+bounded probing signal, with no attack or disturbance acting (a controlled experiment);
+its normalised tuple ``(ω, c)`` is what the learner would have measured. The stack keeps
+the ``k`` windows that maximise ``σ_min(Ω̄)``.
+
+Offline policy iteration repeats {collect a bank under the current policy → run the
+critic law on it until the weights stop moving}; with the ``"full"`` off-policy
+correction each round is an exact policy evaluation of the learned saddle triple, so the
+rounds are the policy-iteration scheme of zero-sum games (Kleinman-like for the LQ game).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import ptirl._jax  # noqa: F401  (float64)
+from ptirl._checks import check_int, check_positive
+from ptirl.learner import IRLController, ReplayStack, select_informative
+from ptirl.learner.critic import CriticLaw
+from ptirl.plants.base import ControlAffinePlant
+from ptirl.simulate import make_simulator
+
+
+def sample_ball(n: int, dim: int, radius: float, rng: np.random.Generator) -> np.ndarray:
+    """``n`` points uniform in the ball of ``radius`` in R^dim (rows)."""
+    check_int("n", n, low=1)
+    check_positive("radius", radius)
+    z = rng.standard_normal((n, dim))
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    r = radius * rng.uniform(size=(n, 1)) ** (1.0 / dim)
+    return z * r
+
+
+def _zero(dim: int) -> Callable[[jnp.ndarray], jnp.ndarray]:
+    return lambda t: jnp.zeros((dim,))
+
+
+def collect_bank(
+    plant: ControlAffinePlant,
+    controller: IRLController,
+    weights: jnp.ndarray,
+    x0s: np.ndarray,
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """Measure one window of length ``T`` from each row of ``x0s``; return ``(ω, c)``.
+
+    The controller's critic and recording are switched off for the bank (the policy is
+    frozen at ``weights``); its probing signal and off-policy mode are kept.
+    """
+    frozen = replace(controller, critic=None, recording="none", probe_until=np.inf)
+    run = make_simulator(
+        plant,
+        frozen,
+        attack=_zero(plant.n_input),
+        disturbance=_zero(plant.n_disturbance),
+        n_steps=frozen.window_steps,
+    )
+    state0 = frozen.init(weights, k=1)
+    recs = jax.jit(jax.vmap(lambda x0: run(x0, state0)[1]))(jnp.asarray(x0s))
+    return recs.omega[:, -1], recs.target[:, -1]
+
+
+def fit_weights(
+    critic: CriticLaw,
+    stack: ReplayStack,
+    weights: jnp.ndarray,
+    *,
+    dt: float,
+    max_steps: int = 2000,
+    tol: float = 1e-10,
+) -> tuple[jnp.ndarray, int]:
+    """Run the critic law on a frozen stack until ``‖ΔW‖∞ ≤ tol (1 + ‖W‖∞)``.
+
+    Returns the weights and the number of implicit steps taken.
+    """
+
+    def cond(c: tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]) -> jnp.ndarray:
+        _, n, moved = c
+        return (n < max_steps) & moved
+
+    def body(
+        c: tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray],
+    ) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+        w, n, _ = c
+        w_new = critic.step(w, stack.omega, stack.target, stack.filled, dt)
+        moved = jnp.max(jnp.abs(w_new - w)) > tol * (1.0 + jnp.max(jnp.abs(w_new)))
+        return w_new, n + 1, moved
+
+    w, n, _ = jax.jit(
+        lambda w0: jax.lax.while_loop(cond, body, (w0, jnp.asarray(0), jnp.asarray(True)))
+    )(jnp.asarray(weights, dtype=jnp.float64))
+    return w, int(n)
+
+
+def build_stack(
+    plant: ControlAffinePlant,
+    controller: IRLController,
+    weights: jnp.ndarray,
+    *,
+    k: int,
+    n_windows: int,
+    radius: float,
+    rng: np.random.Generator,
+) -> ReplayStack:
+    """Collect a bank of ``n_windows`` windows in the ball of ``radius``; keep ``k``."""
+    x0s = sample_ball(n_windows, plant.n_state, radius, rng)
+    omega, target = collect_bank(plant, controller, weights, x0s)
+    return select_informative(omega, target, k)
+
+
+def policy_iteration(
+    plant: ControlAffinePlant,
+    controller: IRLController,
+    weights: jnp.ndarray,
+    *,
+    rounds: int,
+    k: int,
+    n_windows: int,
+    radius: float,
+    rng: np.random.Generator,
+) -> tuple[jnp.ndarray, ReplayStack, list[jnp.ndarray]]:
+    """``rounds`` rounds of {bank under the current policy → critic to convergence}.
+
+    Returns the final weights, the last stack and the weights after each round.
+    """
+    check_int("rounds", rounds, low=1)
+    if controller.critic is None:
+        raise ValueError("policy iteration needs a critic law; controller.critic is None")
+    history = []
+    w = jnp.asarray(weights, dtype=jnp.float64)
+    for _ in range(rounds):
+        stack = build_stack(plant, controller, w, k=k, n_windows=n_windows, radius=radius, rng=rng)
+        w, _ = fit_weights(controller.critic, stack, w, dt=controller.dt)
+        history.append(w)
+    return w, stack, history

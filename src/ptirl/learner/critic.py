@@ -1,0 +1,201 @@
+"""Critic laws and the implicit ("consistent") step they share.
+
+All three laws are negative gradient flows ``Ẇ = −α ∇L(W)`` of a convex loss built from
+the online residual ``e = ωᵀW + c`` and the replay residuals ``e_i = ω_iᵀW + c_i``:
+
+* :class:`PredefinedTimeCritic` -- the two-power loss of ``eq:critic_objective`` with the
+  gain ``α_c`` computed by the design layer from the deadline (``eq:critic_update``).
+* :class:`FixedTimeCritic` -- the same law with a gain that is *not* derived from a
+  deadline (the fixed-time IRL baseline).
+* :class:`GradientCritic` -- the quadratic loss ``½e²`` (normalised-gradient, conventional
+  ADP-IRL baseline).
+
+Why an implicit step: with ``α_c ≈ 1e4`` the flow is stiff (the replay Gram matrix has
+eigenvalues up to about k/4) and the ``|e|^{γ1}`` term is not Lipschitz at 0, so explicit
+Euler/RK at the plant step chatters or diverges. The backward-Euler step of a gradient flow
+is the proximal step
+
+    W⁺ = argmin_W  L(W) + ‖W − W⁻‖² / (2 α h),
+
+a strongly convex problem, solved here by damped Newton iterations with Armijo
+backtracking (plain Newton oscillates on ``|e|^{1.5}``). It is unconditionally stable for
+every ``α h`` and has no chatter: ``L(W⁺) ≤ L(W⁻)`` at every step.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+import ptirl._jax  # noqa: F401  (float64)
+from ptirl._checks import check_positive, check_real
+
+# Curvature floor: |e|^{γ-1} is infinite at e = 0 for γ < 1; below this |e| the Hessian
+# under-estimates the curvature and the line search takes over.
+_E_FLOOR = 1e-12
+
+
+def _loss_terms(e: jnp.ndarray, exponents: tuple[float, ...]) -> tuple[Any, Any, Any]:
+    abs_e = jnp.abs(e)
+    val = sum(abs_e ** (q + 1.0) / (q + 1.0) for q in exponents)
+    grad = sum(jnp.sign(e) * abs_e**q for q in exponents)
+    safe = jnp.maximum(abs_e, _E_FLOOR)
+    curv = sum(q * safe ** (q - 1.0) for q in exponents)
+    return val, grad, curv
+
+
+def prox_step(
+    weights: jnp.ndarray,
+    omega: jnp.ndarray,
+    target: jnp.ndarray,
+    mask: jnp.ndarray,
+    step: float | jnp.ndarray,
+    exponents: tuple[float, ...],
+    *,
+    max_iter: int = 40,
+    xtol: float = 1e-12,
+) -> jnp.ndarray:
+    """One implicit step of ``Ẇ = −∇L`` with step ``step = α h``.
+
+    Minimises ``Σ_j mask_j Σ_q |ω_jᵀW + c_j|^{q+1}/(q+1) + ‖W − weights‖²/(2·step)``.
+
+    Parameters
+    ----------
+    weights : (N,) the current weights ``W⁻``.
+    omega, target, mask : (M, N), (M,), (M,) normalised regressors, targets and which rows
+        take part.
+    step : ``α h`` > 0.
+    exponents : residual powers: ``(γ1, γ2)`` for the two-power law, ``(1.0,)`` for the
+        quadratic loss (then one Newton iteration is exact).
+    """
+    w_mask = mask.astype(weights.dtype)
+    inv_step = 1.0 / step
+    eye = jnp.eye(weights.shape[0], dtype=weights.dtype)
+
+    def objective(w: jnp.ndarray) -> jnp.ndarray:
+        val, _, _ = _loss_terms(omega @ w + target, exponents)
+        return jnp.sum(w_mask * val) + 0.5 * inv_step * jnp.sum((w - weights) ** 2)
+
+    def newton(carry: tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]) -> Any:
+        w, it, _ = carry
+        _, g_e, c_e = _loss_terms(omega @ w + target, exponents)
+        grad = omega.T @ (w_mask * g_e) + inv_step * (w - weights)
+        hess = (omega * (w_mask * c_e)[:, None]).T @ omega + inv_step * eye
+        d = jax.scipy.linalg.solve(hess, grad, assume_a="pos")
+        f0 = objective(w)
+        slope = jnp.dot(grad, d)
+
+        def shrink(ls: tuple[jnp.ndarray, jnp.ndarray]) -> tuple[jnp.ndarray, jnp.ndarray]:
+            t, n = ls
+            return 0.5 * t, n + 1
+
+        def too_long(ls: tuple[jnp.ndarray, jnp.ndarray]) -> jnp.ndarray:
+            t, n = ls
+            return (objective(w - t * d) > f0 - 1e-4 * t * slope) & (n < 50)
+
+        t, _ = jax.lax.while_loop(too_long, shrink, (jnp.asarray(1.0), jnp.asarray(0)))
+        w_new = w - t * d
+        done = jnp.max(jnp.abs(t * d)) <= xtol * (1.0 + jnp.max(jnp.abs(w_new)))
+        return w_new, it + 1, done
+
+    def keep_going(carry: tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]) -> jnp.ndarray:
+        _, it, done = carry
+        return (~done) & (it < max_iter)
+
+    w_final, _, _ = jax.lax.while_loop(
+        keep_going, newton, (weights, jnp.asarray(0), jnp.asarray(False))
+    )
+    return w_final
+
+
+class CriticLaw(abc.ABC):
+    """A critic update law: a gain and the residual powers of its loss."""
+
+    name: str
+    gain: float
+
+    @property
+    @abc.abstractmethod
+    def exponents(self) -> tuple[float, ...]:
+        """Powers ``q`` of the loss terms ``|e|^{q+1}/(q+1)``."""
+
+    def step(
+        self,
+        weights: jnp.ndarray,
+        omega: jnp.ndarray,
+        target: jnp.ndarray,
+        mask: jnp.ndarray,
+        dt: float,
+    ) -> jnp.ndarray:
+        """Advance the weights by one implicit step of length ``dt``."""
+        return prox_step(weights, omega, target, mask, self.gain * dt, self.exponents)
+
+
+def _two_power_checks(gain: float, gamma1: float, gamma2: float) -> tuple[float, float, float]:
+    return (
+        check_positive("gain", gain),
+        check_real("gamma1", gamma1, low=0.0, high=1.0),
+        check_real("gamma2", gamma2, low=1.0),
+    )
+
+
+@dataclass(frozen=True)
+class PredefinedTimeCritic(CriticLaw):
+    """The predefined-time two-power law ``eq:critic_update`` with ``α_c`` from the design.
+
+    Build it with :meth:`from_design` so the gain is the one the deadline implies.
+    """
+
+    gain: float
+    gamma1: float = 0.5
+    gamma2: float = 2.0
+    name: str = "predefined_time"
+
+    def __post_init__(self) -> None:
+        _two_power_checks(self.gain, self.gamma1, self.gamma2)
+
+    @property
+    def exponents(self) -> tuple[float, ...]:
+        return (float(self.gamma1), float(self.gamma2))
+
+    @classmethod
+    def from_design(cls, design: Any) -> PredefinedTimeCritic:
+        """Take ``α_c``, ``γ1``, ``γ2`` from a :class:`ptirl.design.DesignResult`."""
+        p = design.parameters
+        return cls(gain=float(design.alpha_c), gamma1=float(p.gamma1), gamma2=float(p.gamma2))
+
+
+@dataclass(frozen=True)
+class FixedTimeCritic(CriticLaw):
+    """The two-power law with a fixed gain not derived from a deadline (fixed-time IRL)."""
+
+    gain: float
+    gamma1: float = 0.5
+    gamma2: float = 2.0
+    name: str = "fixed_time"
+
+    def __post_init__(self) -> None:
+        _two_power_checks(self.gain, self.gamma1, self.gamma2)
+
+    @property
+    def exponents(self) -> tuple[float, ...]:
+        return (float(self.gamma1), float(self.gamma2))
+
+
+@dataclass(frozen=True)
+class GradientCritic(CriticLaw):
+    """Normalised-gradient law ``Ẇ = −α[ω e + Σ ω_i e_i]`` (conventional ADP-IRL)."""
+
+    gain: float
+    name: str = "gradient"
+
+    def __post_init__(self) -> None:
+        check_positive("gain", self.gain)
+
+    @property
+    def exponents(self) -> tuple[float, ...]:
+        return (1.0,)

@@ -1,0 +1,73 @@
+"""The scenario schema: defaults written out, built-ins, and bad input rejected before work."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from ptirl.experiments.scenario import BUILTIN, Scenario, load_scenario, scenario_to_toml
+
+EXAMPLE = Path(__file__).parent.parent / "examples" / "scenario.toml"
+
+
+def test_example_file_is_the_builtin_written_out() -> None:
+    text = EXAMPLE.read_text(encoding="utf-8")
+    assert load_scenario(EXAMPLE) == BUILTIN["paper-tp2.2"]
+    assert scenario_to_toml(BUILTIN["paper-tp2.2"]) in text, "regenerate examples/scenario.toml"
+
+
+@pytest.mark.parametrize("name", sorted(BUILTIN))
+def test_builtins_round_trip_through_toml(name: str, tmp_path: Path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(scenario_to_toml(BUILTIN[name]), encoding="utf-8")
+    assert load_scenario(path) == BUILTIN[name]
+
+
+def test_builtin_deadlines() -> None:
+    assert BUILTIN["paper-tp2.2"].design.deadline == 2.2
+    assert BUILTIN["paper-tp10"].design.deadline == 10.0
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("[learner]\nlaw = 'fixed_time'\n", "learner.gain is required"),
+        ("[game]\nu_bar = [8.0, -1.0]\n", "game.u_bar.1"),
+        ("[design]\ndeadline = 0.2\n", "deadline"),
+        ("[design]\ngamma1 = 1.5\n", "design.gamma1"),
+        ("[simulation]\ndt = 0.003\n", "whole number"),
+        ("[simulation]\nhorizon = 1.0\n", "shorter than the deadline"),
+        ("[basis]\nfamily = 'fourier'\n", "basis.family"),
+        ("[learner]\nbank_windows = 10\n", "bank_windows"),
+        ("[plant]\nmodle = 'x'\n", "plant.modle"),
+        ("nonsense = 1\n", "nonsense"),
+        ("[game]\ngamma_a = nan\n", "game.gamma_a"),
+        ("[game\n", "cannot read scenario file"),
+    ],
+)
+def test_bad_scenarios_are_rejected_with_the_key_path(
+    text: str, fragment: str, tmp_path: Path
+) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ValueError, match="scenario") as info:
+        load_scenario(path)
+    assert fragment in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_all_problems_in_one_message(tmp_path: Path) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text("[design]\ngamma1 = 2.0\nchi = 1.5\n[game]\ngamma_d = -1\n", encoding="utf-8")
+    with pytest.raises(ValueError, match="scenario") as info:
+        load_scenario(path)
+    msg = str(info.value)
+    for key in ("design.gamma1", "design.chi", "game.gamma_d"):
+        assert key in msg
+
+
+def test_unknown_name_lists_the_builtins() -> None:
+    with pytest.raises(ValueError, match=r"paper-tp2\.2"):
+        load_scenario("no-such-scenario")
+    assert isinstance(Scenario(), Scenario)
