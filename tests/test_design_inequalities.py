@@ -123,8 +123,10 @@ def test_replay_sigma_min_rejects_wide_or_bad_stacks():
 
 @settings(max_examples=500, deadline=None)
 @given(
-    a=st.floats(0.0, 1e4),
-    b=st.floats(0.0, 1e4),
+    # Subnormal inputs are excluded: their powers lose relative precision, so the equality
+    # case a = b would be decided by rounding (hypothesis found a = b = 2.2e-311).
+    a=st.floats(0.0, 1e4, allow_subnormal=False),
+    b=st.floats(0.0, 1e4, allow_subnormal=False),
     mu=st.floats(0.01, 0.99),
     nu=st.floats(1.01, 5.0),
 )
