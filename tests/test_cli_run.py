@@ -136,3 +136,68 @@ def test_run_that_fails_part_way_saves_what_it_computed(tmp_path: Path) -> None:
     data = np.load(out / "trajectory.npz")
     assert 1 < len(data["t"]) < 1001
     assert np.all(np.linalg.norm(data["x"], axis=1) <= 0.8)
+
+
+USER_PLANT = '''
+import jax.numpy as jnp
+from ptirl.plants import VamvoudakisLewis2010
+
+
+class NanBeyond(VamvoudakisLewis2010):
+    """The benchmark plant, but its drift is NaN once |x2| > 0.8 (a broken user model)."""
+
+    def drift(self, x):
+        return jnp.where(jnp.abs(x[1]) > 0.8, jnp.nan, super().drift(x))
+
+
+class WrongShape(VamvoudakisLewis2010):
+    def input_map(self, x):
+        return jnp.zeros((3, 1))
+'''
+
+
+@pytest.fixture
+def user_module(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
+    (tmp_path / "my_user_plants.py").write_text(USER_PLANT, encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return "my_user_plants"
+
+
+def test_user_plant_returning_nan_fails_with_reason(user_module: str, tmp_path: Path) -> None:
+    text = (
+        SMALL.replace('model = "vamvoudakis-lewis"', f'model = "{user_module}:NanBeyond"')
+        .replace("x0 = [0.5, -0.5]", "x0 = [0.0, 0.75]")
+        .replace("initial_weights = [0.3, 0.0, 1.5]", 'initial_weights = "zero"')
+        .replace("bank_radius = 1.0", "bank_radius = 0.5")
+        .replace("[learner]", "[learner]\nlearn_from = 0.99")
+    )
+    out = tmp_path / "o"
+    code = main(["run", str(_write(tmp_path, text)), "--out", str(out), "--no-figures"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 2
+    assert summary["status"] == "failed"
+    assert "non-finite" in summary["reason"]
+    data = np.load(out / "trajectory.npz")
+    assert np.all(np.isfinite(data["x"]))
+
+
+def test_user_plant_nan_inside_the_bank_is_named(
+    user_module: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = SMALL.replace('model = "vamvoudakis-lewis"', f'model = "{user_module}:NanBeyond"')
+    code = main(["run", str(_write(tmp_path, text)), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "non-finite values in" in err
+    assert "data-bank windows" in err
+
+
+def test_user_plant_with_wrong_shapes_is_rejected(
+    user_module: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = SMALL.replace('model = "vamvoudakis-lewis"', f'model = "{user_module}:WrongShape"')
+    code = main(["run", str(_write(tmp_path, text)), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "input_map" in err
+    assert "(3, 1)" in err

@@ -113,6 +113,14 @@ def build_stack(
     """Collect a bank of ``n_windows`` windows in the ball of ``radius``; keep ``k``."""
     x0s = sample_ball(n_windows, plant.n_state, radius, rng)
     omega, target = collect_bank(plant, controller, weights, x0s)
+    finite = np.all(np.isfinite(np.asarray(omega)), axis=1) & np.isfinite(np.asarray(target))
+    if not np.all(finite):
+        first = x0s[int(np.argmin(finite))]
+        raise ValueError(
+            f"the plant returned non-finite values in {int(np.sum(~finite))} of {n_windows} "
+            f"data-bank windows (e.g. the window from x0 = {np.round(first, 4).tolist()}); "
+            f"check the plant model on the ball of radius {radius:g}"
+        )
     return select_informative(omega, target, k)
 
 
