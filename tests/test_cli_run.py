@@ -30,6 +30,8 @@ lambda_x = 0.0
 deadline = 1.0
 stack_size = 20
 [learner]
+warm_start = "none"
+policy_iterations = 0
 bank_windows = 60
 bank_radius = 1.0
 probe_amplitude = 0.003

@@ -43,7 +43,7 @@ from ptirl.plants import (
     validate_plant,
 )
 from ptirl.plants.base import ControlAffinePlant
-from ptirl.signals import PaperAttack, PaperDisturbance, ZeroSignal, load_signal
+from ptirl.signals import MultiSineProbe, PaperAttack, PaperDisturbance, ZeroSignal, load_signal
 from ptirl.simulate import Trajectory, simulate
 
 _PLANTS: dict[str, Callable[..., ControlAffinePlant]] = {
@@ -51,6 +51,11 @@ _PLANTS: dict[str, Callable[..., ControlAffinePlant]] = {
     "linear": LinearPlant,
     "vamvoudakis-lewis": VamvoudakisLewis2010,
 }
+
+
+#: Angular frequencies [rad/s] of the probing multi-sine (incommensurate, spanning the
+#: manipulator's bandwidth; phases are drawn from the scenario's seed).
+PROBE_FREQUENCIES = (7.3, 12.9, 23.1, 31.7)
 
 
 class ScenarioError(ValueError):
@@ -221,14 +226,13 @@ def run_scenario(sc: Scenario, *, progress: Callable[[str], None] | None = None)
                 f"learner.initial_weights has {w0.size} entries; the basis has {basis.size}"
             )
 
-    def probe(t: jnp.ndarray) -> jnp.ndarray:
-        # Bounded multi-sine on the pre-activation, incommensurate frequencies per channel.
-        j = jnp.arange(plant.n_input, dtype=jnp.float64)
-        return (
-            lrn.probe_amplitude
-            * (jnp.sin((7.3 + 2.9 * j) * t + 0.7 * j) + jnp.sin((23.1 + 5.3 * j) * t + 1.3 * j))
-            / 2.0
+    probe = (
+        MultiSineProbe(
+            amplitude=lrn.probe_amplitude, freqs=PROBE_FREQUENCIES, dim=plant.n_input, seed=sc.seed
         )
+        if lrn.probe_amplitude > 0
+        else None
+    )
 
     controller = IRLController(
         basis=basis,
@@ -242,7 +246,7 @@ def run_scenario(sc: Scenario, *, progress: Callable[[str], None] | None = None)
         record_until=params.informativity_time,
         record_every=lrn.record_every,
         learn_from=lrn.learn_from,
-        probe=probe if lrn.probe_amplitude > 0 else None,
+        probe=probe,
         probe_until=params.informativity_time,
         off_policy="off",
         online_term=lrn.online_term,
@@ -250,41 +254,41 @@ def run_scenario(sc: Scenario, *, progress: Callable[[str], None] | None = None)
     timings["build"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
+    data_time = 0.0
     if lrn.data == "bank":
         bank_ctrl = replace(controller, off_policy=lrn.off_policy)
-        say(f"collecting a data bank of {lrn.bank_windows} windows in ‖x‖ <= {lrn.bank_radius:g}")
-        w_start = jnp.asarray(w0)
+        bank: dict[str, Any] = {"k": k, "n_windows": lrn.bank_windows, "rng": rng}
+        w = jnp.asarray(w0)
+        if lrn.warm_start == "quadratic-pi":
+            # An admissible start from data alone: policy iteration on the game without the
+            # predefined-time penalty (λx = 0), whose value a quadratic basis represents well.
+            say(
+                f"warm start: {lrn.warm_start_rounds} policy-iteration rounds with λx = 0 "
+                f"(banks of {lrn.bank_windows} windows in ‖x‖ <= {lrn.warm_start_radius:g})"
+            )
+            warm_ctrl = replace(bank_ctrl, game=build_game(sc, plant, 0.0))
+            w, _, _ = policy_iteration(
+                plant,
+                warm_ctrl,
+                w,
+                rounds=lrn.warm_start_rounds,
+                radius=lrn.warm_start_radius,
+                **bank,
+            )
+            data_time += lrn.warm_start_rounds * lrn.bank_windows * params.window
         if lrn.policy_iterations > 0:
-            w_pi, stack, _ = policy_iteration(
-                plant,
-                bank_ctrl,
-                w_start,
-                rounds=lrn.policy_iterations,
-                k=k,
-                n_windows=lrn.bank_windows,
-                radius=lrn.bank_radius,
-                rng=rng,
+            say(
+                f"{lrn.policy_iterations} policy-iteration rounds with the design's λx = "
+                f"{game.lambda_x:.4g}"
             )
-            w0 = np.asarray(w_pi)
-            stack = build_stack(
-                plant,
-                bank_ctrl,
-                w_pi,
-                k=k,
-                n_windows=lrn.bank_windows,
-                radius=lrn.bank_radius,
-                rng=rng,
+            w, _, _ = policy_iteration(
+                plant, bank_ctrl, w, rounds=lrn.policy_iterations, radius=lrn.bank_radius, **bank
             )
-        else:
-            stack = build_stack(
-                plant,
-                bank_ctrl,
-                w_start,
-                k=k,
-                n_windows=lrn.bank_windows,
-                radius=lrn.bank_radius,
-                rng=rng,
-            )
+            data_time += lrn.policy_iterations * lrn.bank_windows * params.window
+        say(f"collecting a data bank of {lrn.bank_windows} windows in ‖x‖ <= {lrn.bank_radius:g}")
+        stack = build_stack(plant, bank_ctrl, w, radius=lrn.bank_radius, **bank)
+        data_time += lrn.bank_windows * params.window
+        w0 = np.asarray(w)
         smin, cond = (float(v) for v in informativity(stack))
         if smin < params.sigma_req:
             raise ScenarioError(
@@ -333,6 +337,7 @@ def run_scenario(sc: Scenario, *, progress: Callable[[str], None] | None = None)
         stack_sigma=(smin, cond),
         u_bar=np.asarray(sc.game.u_bar),
     )
+    metrics["data_collection_time"] = data_time
     return RunResult(sc, res, basis.labels, w0, traj, metrics, status, reason, timings)
 
 

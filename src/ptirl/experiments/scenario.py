@@ -109,8 +109,22 @@ class LearnerSpec(BaseModel):
     )
     bank_windows: Annotated[int, Field(ge=1)] = Field(600, description="bank: windows measured")
     bank_radius: PosFloat = Field(2.0, description="bank: initial states uniform in this ball")
+    warm_start: Literal["none", "quadratic-pi"] = Field(
+        "quadratic-pi",
+        description='admissible start before learning: "none" (use initial_weights as they are) or '
+        '"quadratic-pi" (policy iteration from data on the game with λx = 0, whose value the '
+        "quadratic basis represents; then the design's λx takes over)",
+    )
+    warm_start_rounds: Annotated[int, Field(ge=1)] = Field(
+        3, description="quadratic-pi: policy-iteration rounds"
+    )
+    warm_start_radius: PosFloat = Field(
+        1.0, description="quadratic-pi: bank initial states uniform in this ball"
+    )
     policy_iterations: Annotated[int, Field(ge=0)] = Field(
-        0, description="offline rounds {bank under current policy -> critic} before the run"
+        3,
+        description="offline rounds {bank under the current policy -> critic} with the design's "
+        "λx, after the warm start and before the run",
     )
     probe_amplitude: Annotated[float, Field(ge=0)] = Field(
         0.5, description="probing amplitude on the policy pre-activation (dimensionless)"
