@@ -58,6 +58,24 @@ _PLANTS: dict[str, Callable[..., ControlAffinePlant]] = {
 PROBE_FREQUENCIES = (7.3, 12.9, 23.1, 31.7)
 
 
+@dataclass
+class PreparedScenario:
+    """A scenario with its objects built, gains designed and data protocol done."""
+
+    scenario: Scenario
+    plant: ControlAffinePlant
+    basis: Basis
+    design: DesignResult
+    controller: IRLController
+    stack: ReplayStack
+    weights: np.ndarray  # initial weights of the online run (after warm start / PI)
+    attack: Any
+    disturbance: Any
+    stack_sigma: tuple[float, float]
+    data_time: float
+    timings: dict[str, float]
+
+
 class ScenarioError(ValueError):
     """A scenario that cannot be run as written (bad plant, shapes, infeasible design)."""
 
@@ -196,9 +214,14 @@ def entry_time(t: np.ndarray, norm: np.ndarray, r_x: float) -> float | None:
     return None if last == len(t) - 1 else float(t[last + 1])
 
 
-def run_scenario(sc: Scenario, *, progress: Callable[[str], None] | None = None) -> RunResult:
-    """Run one scenario end to end. Raises :class:`ScenarioError` before any simulation
-    for inputs that cannot run; a run that fails part-way returns ``status = "failed"``."""
+def prepare_scenario(
+    sc: Scenario, *, progress: Callable[[str], None] | None = None
+) -> PreparedScenario:
+    """Everything before the online run: objects, gains and the data protocol.
+
+    Raises :class:`ScenarioError` for inputs that cannot run. Several runs (initial states,
+    critic laws) can share one preparation: see :func:`run_prepared`.
+    """
     say = progress or (lambda msg: None)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -305,13 +328,55 @@ def run_scenario(sc: Scenario, *, progress: Callable[[str], None] | None = None)
         res = _design(params, n_basis=basis.size, sigma_min=smin)
         controller = replace_critic(controller, build_critic(sc, res))
 
+    return PreparedScenario(
+        scenario=sc,
+        plant=plant,
+        basis=basis,
+        design=res,
+        controller=controller,
+        stack=stack,
+        weights=w0,
+        attack=attack,
+        disturbance=disturbance,
+        stack_sigma=(smin, cond),
+        data_time=data_time,
+        timings=timings,
+    )
+
+
+def run_prepared(
+    prep: PreparedScenario,
+    *,
+    x0: Any = None,
+    critic: CriticLaw | None = None,
+    design_result: DesignResult | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> RunResult:
+    """The online run of a prepared scenario, from ``x0`` (default: the scenario's) with
+    ``critic`` (default: the scenario's law). A run that fails part-way returns
+    ``status = "failed"`` with the trajectory cut where it failed."""
+    say = progress or (lambda msg: None)
+    sc, res = prep.scenario, design_result or prep.design
+    lrn, sim, params = sc.learner, sc.simulation, sc.design
+    dt = sim.dt
+    controller = prep.controller if critic is None else replace_critic(prep.controller, critic)
+    x_start = np.asarray(sim.x0 if x0 is None else x0, dtype=float)
+    if x_start.shape != (prep.plant.n_state,):
+        raise ScenarioError(
+            f"x0 has shape {x_start.shape}; the plant has n_state = {prep.plant.n_state}"
+        )
+    smin, cond = prep.stack_sigma
+    w0, stack, plant = prep.weights, prep.stack, prep.plant
+    attack, disturbance = prep.attack, prep.disturbance
+    timings = dict(prep.timings)
+
     say(f"simulating {sim.horizon:g} s at dt = {dt:g} s (compiling first)")
     t2 = time.perf_counter()
     state0 = controller.init(jnp.asarray(w0), stack)
     _, traj = simulate(
         plant,
         controller,
-        np.asarray(sim.x0),
+        x_start,
         state0,
         attack=attack,
         disturbance=disturbance,
@@ -337,8 +402,17 @@ def run_scenario(sc: Scenario, *, progress: Callable[[str], None] | None = None)
         stack_sigma=(smin, cond),
         u_bar=np.asarray(sc.game.u_bar),
     )
-    metrics["data_collection_time"] = data_time
-    return RunResult(sc, res, basis.labels, w0, traj, metrics, status, reason, timings)
+    metrics["data_collection_time"] = prep.data_time
+    return RunResult(sc, res, prep.basis.labels, w0, traj, metrics, status, reason, timings)
+
+
+def run_scenario(sc: Scenario, *, progress: Callable[[str], None] | None = None) -> RunResult:
+    """Run one scenario end to end (:func:`prepare_scenario` then :func:`run_prepared`).
+
+    Raises :class:`ScenarioError` before any simulation for inputs that cannot run; a run
+    that fails part-way returns ``status = "failed"``.
+    """
+    return run_prepared(prepare_scenario(sc, progress=progress), progress=progress)
 
 
 def replace_critic(controller: IRLController, critic: CriticLaw) -> IRLController:
