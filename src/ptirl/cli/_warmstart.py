@@ -1,0 +1,112 @@
+"""``ptirl warmstart SCENARIO``: the data-driven admissible start of App. B (Koopman/EDMD)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register ``ptirl warmstart``."""
+    p = subparsers.add_parser(
+        "warmstart",
+        help="build the Koopman (EDMD) warm start of App. B and check its certificate",
+        description="From excitation experiments on the scenario's plant (measured x and u "
+        "only), fit a lifted linear predictor, design a constrained LQR on it, check App. B's "
+        "admissibility certificate on Ω, and fit initial critic weights. Writes "
+        "warmstart.json; the weights can be used as learner.initial_weights.",
+    )
+    p.add_argument("scenario", help="built-in scenario name or path to a scenario TOML file")
+    p.add_argument(
+        "--out", metavar="DIR", default=None, help="results directory [default: warmstart/NAME]"
+    )
+    p.add_argument("--force", action="store_true", help="overwrite an existing results directory")
+    p.add_argument(
+        "--radius", type=float, default=None, help="Ω radius [default: learner.warm_start_radius]"
+    )
+    p.add_argument("--n-traj", type=int, default=40, help="excitation trajectories [default: 40]")
+    p.add_argument(
+        "--horizon", type=float, default=1.0, help="length of each trajectory [s] [default: 1]"
+    )
+    p.add_argument(
+        "--proceed-without-certificate",
+        action="store_true",
+        help="write the result even if the App. B certificate does not hold (it is reported)",
+    )
+    p.set_defaults(handler=_run_warmstart)
+    return p
+
+
+def _run_warmstart(args: argparse.Namespace) -> int:
+    from ptirl.experiments import runner
+    from ptirl.experiments.scenario import load_scenario
+    from ptirl.results import write_json, write_results
+    from ptirl.warmstart import CertificateError, koopman_warm_start
+
+    sc = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("warmstart") / sc.name
+    if out.exists() and not args.force:
+        raise ValueError(f"output directory {out} exists; pass --force to overwrite it")
+    radius = sc.learner.warm_start_radius if args.radius is None else args.radius
+    plant = runner.build_plant(sc)
+    basis = runner.build_basis(sc, plant.n_state)
+    res = runner._design(sc.design, n_basis=basis.size)
+    game = runner.build_game(sc, plant, res.lambda_x)
+    print(
+        f"[ptirl] Koopman warm start for {sc.name}: {args.n_traj} trajectories of "
+        f"{args.horizon:g} s in ‖x‖ <= {radius:g}",
+        file=sys.stderr,
+        flush=True,
+    )
+    try:
+        ws = koopman_warm_start(
+            plant,
+            basis,
+            game,
+            omega_radius=radius,
+            n_traj=args.n_traj,
+            horizon=args.horizon,
+            dt=sc.simulation.dt,
+            seed=sc.seed,
+            proceed_without_certificate=args.proceed_without_certificate,
+        )
+    except CertificateError as exc:
+        failed = "; ".join(exc.certificate.failures)
+        raise ValueError(
+            f"App. B certificate does not hold on ‖x‖ <= {radius:g}: {failed}; pass "
+            f"--proceed-without-certificate to write the uncertified warm start"
+        ) from None
+    summary = ws.summary()
+    record = {
+        "scenario": sc.name,
+        "omega_radius": radius,
+        "summary": summary,
+        "initial_weights": [float(v) for v in np.asarray(ws.weights)],
+        "basis_labels": list(basis.labels),
+    }
+    write_results(
+        out, force=args.force, writer=lambda tmp: write_json(tmp / "warmstart.json", record)
+    )
+    cert = "holds" if summary.get("certificate_holds") else "does NOT hold"
+    print(f"{sc.name}: App. B certificate {cert} on ‖x‖ <= {radius:g}")
+    for failure in summary.get("certificate_failures", []):
+        print(f"  failed: {failure}")
+    for key in (
+        "heldout_state_relative_error",
+        "certificate_c_K",
+        "certificate_c_K_allowed",
+        "certificate_norm_P",
+        "certificate_lambda_min_Q",
+        "certificate_lhs",
+        "certificate_scale",
+        "weight_fit_relative_residual",
+        "data_time",
+    ):
+        if key in summary:
+            print(f"  {key:32s} {summary[key]}")
+    print(f"results in {out}")
+    return 0
