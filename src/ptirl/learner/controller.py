@@ -97,6 +97,8 @@ class IRLController:
           attack and disturbance are zero during the window, i.e. a controlled
           data-collection experiment, never online under an unmeasured attack.
     online_term : include the current window's residual in the critic loss.
+    initial_policy, initial_policy_until : optional admissible feedback ``x ↦ u`` (with
+        ``|u| < ū``) applied instead of the learned one while ``t < initial_policy_until``.
     """
 
     basis: Basis
@@ -111,6 +113,8 @@ class IRLController:
     record_every: int = 1
     learn_from: float = 0.0
     probe: SignalFn | None = None
+    initial_policy: ArrayFn | None = None
+    initial_policy_until: float = 0.0
     probe_until: float = 0.0
     off_policy: str = "off"
     online_term: bool = True
@@ -122,6 +126,13 @@ class IRLController:
         check_real("record_until", self.record_until, low=0.0, low_open=False)
         check_real("learn_from", self.learn_from, low=0.0, low_open=False)
         check_real("probe_until", self.probe_until, low=0.0, low_open=False, allow_inf=True)
+        check_real(
+            "initial_policy_until",
+            self.initial_policy_until,
+            low=0.0,
+            low_open=False,
+            allow_inf=True,
+        )
         if self.off_policy not in OFF_POLICY_MODES:
             raise ValueError(
                 f"off_policy = {self.off_policy!r}; allowed: {', '.join(OFF_POLICY_MODES)}"
@@ -184,6 +195,10 @@ class IRLController:
             u = -u_bar * jnp.tanh(jnp.clip(s_u + p, -PREACTIVATION_LIMIT, PREACTIVATION_LIMIT))
         else:
             u = u_hat
+        if self.initial_policy is not None:
+            # An admissible policy (e.g. the Koopman warm start of App. B) acts until the
+            # critic takes over; the windows then evaluate the learned policy off-policy.
+            u = jnp.where(t < self.initial_policy_until, self.initial_policy(x), u)
         if self.off_policy == "off":
             corr_left = corr_right = jnp.zeros(self.basis.size)
         else:
