@@ -138,6 +138,10 @@ def test_run_that_fails_part_way_saves_what_it_computed(tmp_path: Path) -> None:
     data = np.load(out / "trajectory.npz")
     assert 1 < len(data["t"]) < 1001
     assert np.all(np.linalg.norm(data["x"], axis=1) <= 0.8)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "incomplete"
+    assert "left Ω" in manifest["reason"]
+    assert summary["complete"] is False
 
 
 USER_PLANT = '''
@@ -181,6 +185,9 @@ def test_user_plant_returning_nan_fails_with_reason(user_module: str, tmp_path: 
     assert "non-finite" in summary["reason"]
     data = np.load(out / "trajectory.npz")
     assert np.all(np.isfinite(data["x"]))
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "incomplete"
+    assert manifest["reason"] == summary["reason"]
 
 
 def test_user_plant_nan_inside_the_bank_is_named(
@@ -192,6 +199,10 @@ def test_user_plant_nan_inside_the_bank_is_named(
     assert code == 2
     assert "non-finite values in" in err
     assert "data-bank windows" in err
+    # What was computed is kept, marked incomplete.
+    manifest = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    assert manifest["status"] == "incomplete"
+    assert "the data bank stopped" in manifest["reason"]
 
 
 def test_user_plant_with_wrong_shapes_is_rejected(

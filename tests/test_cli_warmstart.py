@@ -47,6 +47,7 @@ def test_linear_plant_certificate_holds_and_weights_are_the_lqr_value(tmp_path: 
     assert main(["warmstart", str(path), "--out", str(out), "--n-traj", "10"]) == 0
     rec = json.loads((out / "warmstart.json").read_text())
     assert rec["summary"]["certificate_holds"] is True
+    assert main(["show", str(out)]) == 0  # manifest present and every hash verifies
     assert rec["basis_labels"] == ["x1^2", "x1*x2", "x2^2"]
     # With the identity lifting the critic weights are xᵀPx of the lifted loop's cost-to-go:
     # positive definite, and the applied gain is stabilising on the true (A, B).

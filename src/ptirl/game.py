@@ -282,6 +282,17 @@ def control_penalty(u: ArrayLike, game: Game) -> jax.Array:
         ``U(u)``. On the boundary ``|u_l| = ū_l`` the integral converges and the continuous
         limit ``2 log 2 · ū_l² r_l`` is used; outside the closed box the value is ``+inf``.
         Prefer :func:`control_penalty_preactivation` for policies ``u = −ū tanh s``.
+
+    Examples
+    --------
+    The penalty is zero at ``u = 0`` and finite on the boundary ``|u| = ū``:
+
+    >>> from ptirl.game import Game, control_penalty
+    >>> game = Game.paper(lambda_x=0.0)
+    >>> float(control_penalty([0.0, 0.0], game))
+    0.0
+    >>> round(float(control_penalty([8.0, -8.0], game)), 6)  # 2 · 2 log 2 · ū² r
+    10.646741
     """
     u = _as64(u)
     _last_axis("u", u, game.n_input)
@@ -404,8 +415,9 @@ def saddle_policies(grad_V: ArrayLike, g: ArrayLike, k: ArrayLike, game: Game) -
 
     ``s_u = ½ R⁻¹Ū⁻¹ gᵀ∇V``, ``u = −Ū tanh(s_u)``, ``a = T⁻¹gᵀ∇V / (2γa²)`` and
     ``d = S⁻¹kᵀ∇V / (2γd²)``. With ``∇V = ∇φᵀŴ`` these are the learned policies; with
-    ``∇V*`` the ideal ones (``eq:u_star``–``eq:d_star``). ``|u_l| < ū_l`` holds by
-    construction, also in float64: ``s_u`` is clipped to ``±PREACTIVATION_LIMIT`` (18),
+    ``∇V*`` the ideal ones (``eq:optimal_saddle_policies``: ``eq:u_star``, ``eq:a_star``,
+    ``eq:d_star``). ``|u_l| < ū_l`` holds by construction (``eq:learned_saturation_theorem``),
+    also in float64: ``s_u`` is clipped to ``±PREACTIVATION_LIMIT`` (18),
     where ``1 − tanh 18 ≈ 4.6e-16`` is still representable (``tanh`` rounds to exactly 1
     from about 19.1 on). The returned ``s_u`` is the clipped pre-activation.
 

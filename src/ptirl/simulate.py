@@ -72,6 +72,7 @@ class Trajectory:
 
     @property
     def state_norm(self) -> np.ndarray:
+        """``‖x(t_j)‖`` at every sample, shape ``(n_steps + 1,)``."""
         return np.linalg.norm(self.x, axis=1)
 
 

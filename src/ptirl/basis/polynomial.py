@@ -42,6 +42,14 @@ class PolynomialBasis(Basis):
         State dimension ``n ≥ 1``.
     degrees : tuple of int
         Distinct total degrees, each ``≥ 1`` (degree 0 would give ``φ(0) ≠ 0``).
+
+        Examples
+        --------
+        >>> basis = PolynomialBasis(2, degrees=(2,))
+        >>> basis.labels
+        ('x1^2', 'x1*x2', 'x2^2')
+        >>> basis([3.0, -1.0]).tolist()
+        [9.0, -3.0, 1.0]
     """
 
     n_state: int

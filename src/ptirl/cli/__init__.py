@@ -13,11 +13,11 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from ptirl import __version__
-from ptirl.cli import _design, _run, _warmstart
+from ptirl.cli import _design, _run, _scenario, _show, _warmstart
 from ptirl.cli._design import format_design_table
 
 #: The command modules, in the order ``ptirl --help`` lists them.
-COMMANDS = (_design, _run, _warmstart)
+COMMANDS = (_design, _run, _warmstart, _scenario, _show)
 
 __all__ = ["COMMANDS", "build_parser", "format_design_table", "main"]
 
@@ -34,6 +34,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``ptirl`` argument parser with one sub-command per module of :data:`COMMANDS`."""
     parser = _Parser(
         prog="ptirl",
         description="Predefined-time resilient integral reinforcement learning: design the gains "
@@ -47,13 +48,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``ptirl`` with ``argv`` (default: ``sys.argv[1:]``); return the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.handler(args))
     except ValueError as exc:
-        print(f"ptirl {args.command}: error: {exc}".replace("\n", " "), file=sys.stderr)
+        # One line whatever the message holds (keys and values from a file may hold breaks).
+        print(" ".join(f"ptirl {args.command}: error: {exc}".split()), file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"ptirl {args.command}: interrupted; nothing was written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+import warnings
+from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
+import numpy as np
 from pydantic import ValidationError
 
 from ptirl.design import (
@@ -37,6 +42,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="TOML file with the parameters at the top level or in a [design] table",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="also write a results directory: design.json, design.txt and manifest.json "
+        "(versions, the resolved parameters and their hash, SHA-256 of every file)",
+    )
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out directory")
     group = p.add_argument_group("design parameters (defaults: the paper's Section VI)")
     for name, field in DesignParameters.model_fields.items():
         # Values stay strings here: the model parses and validates them, so every bad value
@@ -58,15 +71,38 @@ def _run_design(args: argparse.Namespace) -> int:
         for name in DesignParameters.model_fields
         if getattr(args, name) is not None
     }
+    from ptirl.results import ManifestStart, check_writable, write_json, write_results
+
+    if args.out is not None:
+        check_writable(Path(args.out), force=args.force)
+    manifest = ManifestStart("design", {"design_parameters": None})
     try:
         params = load_design_parameters(args.config, **overrides)
     except ValidationError as exc:
         raise ValueError(format_validation_error(exc)) from None
-    result = design(params)
+    try:
+        with np.errstate(over="raise", divide="raise", invalid="raise"), warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            result = design(params)
+    except (ArithmeticError, RuntimeWarning) as exc:
+        raise ValueError(
+            f"the gain formulas are not finite for these parameters ({type(exc).__name__}: "
+            f"{exc}); move them towards the paper's values"
+        ) from None
+    table = format_design_table(result)
+    if args.out is not None:
+        manifest = replace(manifest, inputs={"design_parameters": params.model_dump(mode="json")})
+
+        def writer(tmp: Path) -> None:
+            write_json(tmp / "design.json", result.to_dict())
+            (tmp / "design.txt").write_text(table + "\n", encoding="utf-8")
+
+        write_results(Path(args.out), force=args.force, writer=writer, manifest=manifest)
+        print(f"[ptirl] design written to {args.out}", file=sys.stderr)
     if args.json:
         print(json.dumps(result.to_dict(), indent=2))
     else:
-        print(format_design_table(result))
+        print(table)
     return 0
 
 

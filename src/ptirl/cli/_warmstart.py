@@ -44,10 +44,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 def _run_warmstart(args: argparse.Namespace) -> int:
     from ptirl.experiments import runner
     from ptirl.experiments.scenario import load_scenario
-    from ptirl.results import write_json, write_results
+    from ptirl.results import ManifestStart, write_json, write_results
     from ptirl.warmstart import CertificateError, koopman_warm_start
 
     sc = load_scenario(args.scenario)
+    manifest = ManifestStart("warmstart", {"scenario": sc.model_dump(mode="json")}, seed=sc.seed)
     out = Path(args.out) if args.out else Path("warmstart") / sc.name
     if out.exists() and not args.force:
         raise ValueError(f"output directory {out} exists; pass --force to overwrite it")
@@ -89,7 +90,10 @@ def _run_warmstart(args: argparse.Namespace) -> int:
         "basis_labels": list(basis.labels),
     }
     write_results(
-        out, force=args.force, writer=lambda tmp: write_json(tmp / "warmstart.json", record)
+        out,
+        force=args.force,
+        writer=lambda tmp: write_json(tmp / "warmstart.json", record),
+        manifest=manifest,
     )
     cert = "holds" if summary.get("certificate_holds") else "does NOT hold"
     print(f"{sc.name}: App. B certificate {cert} on ‖x‖ <= {radius:g}")

@@ -72,6 +72,13 @@ def two_power_root(c1: float, p: float, c2: float, q: float, rhs: float) -> floa
     ------
     ValueError
         For invalid inputs, or a root beyond ``e^700``.
+
+    Examples
+    --------
+    ``s^0.5 + s^2 = 2`` has the root ``s = 1``:
+
+    >>> two_power_root(1.0, 0.5, 1.0, 2.0, 2.0)
+    1.0
     """
     c1 = check_positive("c1", c1)
     c2 = check_positive("c2", c2)

@@ -72,6 +72,11 @@ def deadline_allocation(T_p: float, T_E: float, T: float, chi: float) -> tuple[f
     -------
     tuple of float
         ``(T_W, T_X)`` in s.
+
+    Examples
+    --------
+    >>> deadline_allocation(2.2, 0.3, 0.05, 0.3)
+    (0.555, 1.295)
     """
     T_E = check_real("T_E", T_E, low=0.0, low_open=False)
     T = check_positive("T", T)
@@ -536,7 +541,8 @@ def design(params: DesignParameters | None = None) -> DesignResult:
     ``eq:Ibar_x`` → ``eq:rho_state_window`` → Remark ``rem:cost_induced_fixed_time`` (with
     ``c̄ = v_bar``) → ``eq:lambda_x`` → ``eq:alpha_practical`` and ``eq:alpha_closed``
     (``α_c`` = the largest of the three bounds) → ``eq:C1_C2``.
-    The exponents of the closed loop are ``μ = (γ1+1)/2`` and ``ν = (γ2+1)/2``; the smallest
+    The exponents of the closed loop are ``μ = (γ1+1)/2`` and ``ν = (γ2+1)/2``
+    (``eq:closed_loop_mu_nu``); the smallest
     admissible ``λx`` and ``α_c`` are chosen.
 
     Parameters
@@ -547,6 +553,15 @@ def design(params: DesignParameters | None = None) -> DesignResult:
     Returns
     -------
     DesignResult
+
+    Examples
+    --------
+    The paper's deadline of 2.2 s gives its gains (SPEC §2):
+
+    >>> from ptirl.design import DesignParameters, design
+    >>> res = design(DesignParameters(deadline=2.2))
+    >>> round(res.lambda_x, 5), round(res.alpha_c, 2), res.alpha_binding
+    (41.37109, 10648.97, 'critic')
     """
     p = DesignParameters() if params is None else params
     g1, g2 = p.gamma1, p.gamma2

@@ -47,6 +47,11 @@ def signed_power(x: ArrayLike, gamma: float) -> FloatArray:
     -------
     numpy.ndarray
         float64, the shape of ``x``.
+
+    Examples
+    --------
+    >>> signed_power([-4.0, 0.0, 9.0], 0.5)
+    array([-2.,  0.,  3.])
     """
     g = check_positive("gamma", gamma)
     xa = np.asarray(x, dtype=np.float64)

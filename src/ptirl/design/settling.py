@@ -172,6 +172,11 @@ def two_power_time_bound(a: float, b: float, gamma1: float, gamma2: float) -> fl
     -------
     float
         The bound, a time in the units of ``1/a``.
+
+    Examples
+    --------
+    >>> round(two_power_time_bound(1.0, 1.0, 0.5, 2.0), 6)
+    4.836798
     """
     a = check_positive("a", a)
     b = check_positive("b", b)

@@ -6,13 +6,27 @@ scenario → design (λx, α_c from the deadline) → game, basis, controller �
 
 When ``learner.sigma_min_source = "stack"`` the gains are recomputed with the σ_min of the
 recorded stack (λx does not depend on σ_min, so the game is unchanged).
+
+Failures, by when they happen:
+
+* before any data: :func:`check_scenario` builds the plant, basis, design, game and signals
+  and raises :class:`ScenarioError` listing *every* problem with its key path;
+* during the data bank or the simulation, an exception raised by the plant or a signal,
+  non-finite values, or the state leaving Ω: a :class:`RunResult` with ``status = "failed"``,
+  the reason and everything computed until then (the trajectory cut at the failure; empty
+  when the compiled loop never returned);
+* Ctrl-C during the data bank or the simulation: :class:`RunInterrupted` (a
+  ``KeyboardInterrupt``) whose ``partial`` is that result with ``status = "interrupted"``.
 """
 
 from __future__ import annotations
 
+import math
 import time
+import traceback
+import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import ptirl._jax  # noqa: F401  (float64)
@@ -74,6 +88,7 @@ class PreparedScenario:
     stack_sigma: tuple[float, float]
     data_time: float
     timings: dict[str, float]
+    warm_start: dict[str, Any] | None = None  # summary of the Koopman warm start, if any
 
 
 class ScenarioError(ValueError):
@@ -82,7 +97,14 @@ class ScenarioError(ValueError):
 
 @dataclass
 class RunResult:
-    """Everything one run produced. ``status`` is ``"ok"`` or ``"failed"`` (with ``reason``)."""
+    """Everything one run produced.
+
+    ``status`` is ``"ok"`` (the run reached the horizon), ``"failed"`` (stopped by the plant,
+    a non-finite value, an exit from Ω or an uninformative stack; ``reason`` says which) or
+    ``"interrupted"`` (Ctrl-C). Only ``"ok"`` results are complete; the others hold what was
+    computed until the stop (``trajectory`` is cut there, and empty when the compiled loop
+    never returned).
+    """
 
     scenario: Scenario
     design: DesignResult
@@ -93,23 +115,65 @@ class RunResult:
     status: str = "ok"
     reason: str | None = None
     timings: dict[str, float] = field(default_factory=dict)
+    #: Assumption checks of the run (:func:`exogenous_assumptions`).
+    assumptions: dict[str, Any] = field(default_factory=dict)
+    #: Type, message and traceback of an exception that stopped the run.
+    error: dict[str, Any] | None = None
+
+    @property
+    def complete(self) -> bool:
+        """``True`` when the run reached its horizon (``status == "ok"``)."""
+        return self.status == "ok"
+
+    @property
+    def violated_assumptions(self) -> list[str]:
+        """Keys of the assumptions the run violated (e.g. ``["attack_bound"]``)."""
+        return [k for k, v in self.assumptions.items() if v.get("status") == "violated"]
 
     def summary(self) -> dict[str, Any]:
         """The JSON-ready summary (``summary.json``)."""
         w = self.trajectory.weights
-        return {
+        t = self.trajectory.t
+        out: dict[str, Any] = {
             "scenario": self.scenario.name,
             "status": self.status,
+            "complete": self.complete,
             "reason": self.reason,
             "design": self.design.to_dict(),
             "metrics": self.metrics,
+            "assumptions": self.assumptions,
+            "violated_assumptions": self.violated_assumptions,
             "critic": {
                 "basis_labels": list(self.basis_labels),
                 "weights_initial": [float(v) for v in self.weights_initial],
                 "weights_final": [float(v) for v in w[-1]] if len(w) else [],
             },
+            "trajectory": {
+                "samples": len(t),
+                "simulated_until": float(t[-1]) if len(t) else None,
+            },
             "timings_s": self.timings,
         }
+        if self.error is not None:
+            out["error"] = self.error
+        return out
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during the data bank or the simulation.
+
+    A ``KeyboardInterrupt``, so that loops over runs still stop; :attr:`partial` is the
+    :class:`RunResult` (``status = "interrupted"``) of what was computed until then.
+    """
+
+    def __init__(self, partial: RunResult) -> None:
+        super().__init__(partial.reason)
+        self.partial = partial
+
+
+def _one_line(text: str, limit: int = 400) -> str:
+    line = " ".join(str(text).split())
+    return line if len(line) <= limit else line[: limit - 3] + "..."
 
 
 def _matrix(name: str, v: Any, n: int) -> np.ndarray:
@@ -121,73 +185,213 @@ def _matrix(name: str, v: Any, n: int) -> np.ndarray:
     return a
 
 
-def build_plant(sc: Scenario) -> ControlAffinePlant:
+def _construct_plant(sc: Scenario) -> ControlAffinePlant:
+    """The plant of ``sc.plant``, checked at the origin; ``ScenarioError`` naming the key."""
     spec = sc.plant
     params = dict(spec.params)
-    if spec.model in _PLANTS:
-        if spec.model == "linear":
-            params = {key: np.asarray(val, dtype=float) for key, val in params.items()}
-        try:
+    try:
+        if spec.model in _PLANTS:
+            if spec.model == "linear":
+                params = {key: np.asarray(val, dtype=float) for key, val in params.items()}
             plant = _PLANTS[spec.model](**params)
-        except TypeError as exc:
-            raise ScenarioError(f"plant.params for {spec.model!r}: {exc}") from None
-    else:
-        plant = load_plant(spec.model, **params)
+        else:
+            plant = load_plant(spec.model, **params)
+    except Exception as exc:  # the user's plant (or its parameters) failed: say where
+        msg = _one_line(str(exc)) or type(exc).__name__
+        raise ScenarioError(f"plant.model = {spec.model!r} with plant.params: {msg}") from None
+    return plant
+
+
+def build_plant(sc: Scenario) -> ControlAffinePlant:
+    """The plant, checked at ``simulation.x0`` (shapes, finiteness, traceability)."""
+    plant = _construct_plant(sc)
+    _check_x0(sc, plant)
+    return plant
+
+
+def _check_x0(sc: Scenario, plant: ControlAffinePlant) -> None:
     x0 = np.asarray(sc.simulation.x0, dtype=float)
     if x0.shape != (plant.n_state,):
         raise ScenarioError(
-            f"simulation.x0 has {x0.size} entries; plant {spec.model!r} has "
+            f"simulation.x0 has {x0.size} entries; plant {sc.plant.model!r} has "
             f"n_state = {plant.n_state}"
         )
-    validate_plant(plant, x0)
-    return plant
+    try:
+        validate_plant(plant, x0)
+    except ValueError as exc:
+        raise ScenarioError(f"simulation.x0 = {sc.simulation.x0}: {exc}") from None
 
 
 def _signal(kind: str, dim: int, paper: Callable[[], Any], what: str) -> Any:
     if kind == "zero":
         return ZeroSignal(dim)
-    sig = paper() if kind == "paper" else load_signal(kind)
-    if int(np.asarray(sig(jnp.asarray(0.0))).size) != dim:
+    try:
+        sig = paper() if kind == "paper" else load_signal(kind)
+        size = int(np.asarray(sig(jnp.asarray(0.0))).size)
+    except Exception as exc:  # a user's signal failed: name the key
+        raise ScenarioError(f"signals.{what} = {kind!r}: {_one_line(str(exc))}") from None
+    if size != dim:
         raise ScenarioError(
-            f"signals.{what} = {kind!r} has the wrong dimension; the plant needs {dim}"
+            f"signals.{what} = {kind!r} has dimension {size}; the plant needs {dim}"
         )
     return sig
 
 
-def build_game(sc: Scenario, plant: ControlAffinePlant, lambda_x: float) -> Game:
+def _game_shape_problems(sc: Scenario, plant: ControlAffinePlant) -> list[str]:
     g = sc.game
     n, m, s = plant.n_state, plant.n_input, plant.n_disturbance
+    problems = []
     for name, vec, dim in (("game.R", g.R, m), ("game.u_bar", g.u_bar, m)):
         if len(vec) != dim:
-            raise ScenarioError(f"{name} has {len(vec)} entries; the plant has {dim} inputs")
-    p = sc.design
-    return Game.create(
-        u_bar=np.asarray(g.u_bar),
-        r=np.asarray(g.R),
-        T=_matrix("game.T", g.T, m),
-        S=_matrix("game.S", g.S, s),
-        gamma_a=g.gamma_a,
-        gamma_d=g.gamma_d,
-        Qx=_matrix("game.Qx", g.Qx, n),
-        lambda_x=lambda_x,
-        kappa1=p.kappa1,
-        kappa2=p.kappa2,
-        p_low=p.gamma1,
-        p_high=(p.gamma2 + 1.0) / 2.0,
-    )
+            problems.append(f"{name} has {len(vec)} entries; the plant has {dim} inputs")
+    for name, value, dim, what in (
+        ("game.Qx", g.Qx, n, "n_state"),
+        ("game.T", g.T, m, "n_input"),
+        ("game.S", g.S, s, "n_disturbance"),
+    ):
+        shape = np.shape(value)
+        if shape not in ((dim,), (dim, dim)):
+            problems.append(
+                f"{name} has shape {shape}; the plant has {what} = {dim}: give {dim} diagonal "
+                f"entries or a {dim}×{dim} matrix"
+            )
+    return problems
+
+
+def build_game(sc: Scenario, plant: ControlAffinePlant, lambda_x: float) -> Game:
+    """The game of ``sc.game`` for the plant's dimensions; ``ScenarioError`` naming the key."""
+    problems = _game_shape_problems(sc, plant)
+    if problems:
+        raise ScenarioError("; ".join(problems))
+    g, p = sc.game, sc.design
+    n, m, s = plant.n_state, plant.n_input, plant.n_disturbance
+    try:
+        # Game.create checks again that T, S and Qx are symmetric positive definite.
+        return Game.create(
+            u_bar=np.asarray(g.u_bar),
+            r=np.asarray(g.R),
+            T=_matrix("game.T", g.T, m),
+            S=_matrix("game.S", g.S, s),
+            gamma_a=g.gamma_a,
+            gamma_d=g.gamma_d,
+            Qx=_matrix("game.Qx", g.Qx, n),
+            lambda_x=lambda_x,
+            kappa1=p.kappa1,
+            kappa2=p.kappa2,
+            p_low=p.gamma1,
+            p_high=(p.gamma2 + 1.0) / 2.0,
+        )
+    except ScenarioError:
+        raise
+    except ValueError as exc:
+        raise ScenarioError(f"game.{exc}") from None
+
+
+#: Largest critic basis a scenario may build (the replay stack is k × N).
+MAX_BASIS = 5_000
 
 
 def build_basis(sc: Scenario, n_state: int) -> Basis:
+    """The critic basis of ``sc.basis`` for ``n_state`` states; ``ScenarioError`` if too big."""
     b = sc.basis
     if b.family == "polynomial":
-        basis: Basis = PolynomialBasis(n_state, degrees=tuple(b.degrees))
+        size = sum(math.comb(n_state + d - 1, d) for d in set(b.degrees))
+        if size > MAX_BASIS:
+            raise ScenarioError(
+                f"basis.degrees = {b.degrees} gives {size} monomials in {n_state} states; "
+                f"allowed: at most {MAX_BASIS}"
+            )
+        try:
+            basis: Basis = PolynomialBasis(n_state, degrees=tuple(b.degrees))
+        except ValueError as exc:
+            raise ScenarioError(f"basis.degrees = {b.degrees}: {exc}") from None
     else:
-        basis = RBFBasis.random_in_ball(n_state, b.n_rbf, b.radius, b.width, b.seed)
+        if b.n_rbf > MAX_BASIS:
+            raise ScenarioError(f"basis.n_rbf = {b.n_rbf}; allowed: at most {MAX_BASIS}")
+        try:
+            basis = RBFBasis.random_in_ball(n_state, b.n_rbf, b.radius, b.width, b.seed)
+        except ValueError as exc:
+            raise ScenarioError(f"basis: {exc}") from None
     check_vanishes_at_origin(basis)
     return basis
 
 
+@dataclass(frozen=True)
+class _Built:
+    plant: ControlAffinePlant
+    basis: Basis
+    design: DesignResult
+    game: Game
+    attack: Any
+    disturbance: Any
+    weights: np.ndarray
+
+
+def _build(sc: Scenario) -> _Built:
+    """Build every object of ``sc`` (no data, no simulation) or raise one
+    :class:`ScenarioError` listing every problem found."""
+    problems: list[str] = []
+
+    def attempt(fn: Callable[[], Any]) -> Any:
+        try:
+            return fn()
+        except ScenarioError as exc:
+            problems.append(str(exc))
+        except ValueError as exc:  # a check below the runner: keep its message
+            problems.append(_one_line(str(exc)))
+        return None
+
+    plant = attempt(lambda: _construct_plant(sc))
+    if plant is None:
+        # Without the plant's dimensions only the plant problem is certain.
+        raise ScenarioError("; ".join(problems))
+    attempt(lambda: _check_x0(sc, plant))
+    basis = attempt(lambda: build_basis(sc, plant.n_state))
+    res = attempt(lambda: _design(sc.design, n_basis=basis.size)) if basis is not None else None
+    shape_problems = _game_shape_problems(sc, plant)
+    problems.extend(shape_problems)
+    game = None
+    if res is not None and not shape_problems:
+        lam = res.lambda_x if sc.game.lambda_x == "design" else sc.game.lambda_x
+        game = attempt(lambda: build_game(sc, plant, lam))
+    attack = attempt(lambda: _signal(sc.signals.attack, plant.n_input, PaperAttack, "attack"))
+    disturbance = attempt(
+        lambda: _signal(
+            sc.signals.disturbance, plant.n_disturbance, PaperDisturbance, "disturbance"
+        )
+    )
+    w0 = None
+    if basis is not None:
+        if sc.learner.initial_weights == "zero":
+            w0 = np.zeros(basis.size)
+        else:
+            w0 = np.asarray(sc.learner.initial_weights, dtype=float)
+            if w0.shape != (basis.size,):
+                problems.append(
+                    f"learner.initial_weights has {w0.size} entries; the basis has {basis.size}"
+                )
+    if problems or basis is None or res is None or game is None or w0 is None:
+        raise ScenarioError("; ".join(problems) or "the scenario could not be built")
+    return _Built(plant, basis, res, game, attack, disturbance, w0)
+
+
+def check_scenario(sc: Scenario) -> None:
+    """Check a schema-valid scenario against its plant without collecting data or simulating.
+
+    Builds the plant (checked at ``simulation.x0``), the basis, the design for the basis size,
+    the game (shapes against the plant's dimensions; ``R, T, S, Qx`` symmetric positive
+    definite) and the signals (dimensions), and checks the initial weights.
+
+    Raises
+    ------
+    ScenarioError
+        Every problem found, each with its key path, in one line.
+    """
+    _build(sc)
+
+
 def build_critic(sc: Scenario, res: DesignResult) -> CriticLaw:
+    """The scenario's critic law; the predefined-time law takes ``α_c`` from ``res``."""
     lrn, p = sc.learner, sc.design
     if lrn.law == "predefined_time":
         return PredefinedTimeCritic.from_design(res)
@@ -199,10 +403,20 @@ def build_critic(sc: Scenario, res: DesignResult) -> CriticLaw:
 
 
 def _design(params: DesignParameters, **update: Any) -> DesignResult:
+    """:func:`ptirl.design.design` with ``update``; ``ScenarioError`` for parameters it
+    rejects or whose gain formulas overflow (extreme but schema-valid values)."""
     try:
-        return design(DesignParameters.model_validate({**params.model_dump(), **update}))
+        merged = DesignParameters.model_validate({**params.model_dump(), **update})
+        with np.errstate(over="raise", divide="raise", invalid="raise"), warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            return design(merged)
     except ValueError as exc:
         raise ScenarioError(f"design: {exc}") from None
+    except (ArithmeticError, RuntimeWarning) as exc:
+        raise ScenarioError(
+            f"design: the gain formulas are not finite for these parameters "
+            f"({type(exc).__name__}: {exc}); move the design parameters towards the paper's"
+        ) from None
 
 
 def entry_time(t: np.ndarray, norm: np.ndarray, r_x: float) -> float | None:
@@ -225,29 +439,15 @@ def prepare_scenario(
     say = progress or (lambda msg: None)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    plant = build_plant(sc)
-    basis = build_basis(sc, plant.n_state)
+    built = _build(sc)
+    plant, basis, res, game = built.plant, built.basis, built.design, built.game
+    attack, disturbance, w0 = built.attack, built.disturbance, built.weights
     params = sc.design
-    res = _design(params, n_basis=basis.size)
-    game = build_game(sc, plant, res.lambda_x if sc.game.lambda_x == "design" else sc.game.lambda_x)
-    attack = _signal(sc.signals.attack, plant.n_input, PaperAttack, "attack")
-    disturbance = _signal(
-        sc.signals.disturbance, plant.n_disturbance, PaperDisturbance, "disturbance"
-    )
     lrn, sim = sc.learner, sc.simulation
     dt = sim.dt
     window_steps = round(params.window / dt)
     k = params.stack_size
     rng = np.random.default_rng(sc.seed)
-
-    if lrn.initial_weights == "zero":
-        w0 = np.zeros(basis.size)
-    else:
-        w0 = np.asarray(lrn.initial_weights, dtype=float)
-        if w0.shape != (basis.size,):
-            raise ScenarioError(
-                f"learner.initial_weights has {w0.size} entries; the basis has {basis.size}"
-            )
 
     probe = (
         MultiSineProbe(
@@ -278,39 +478,93 @@ def prepare_scenario(
 
     t1 = time.perf_counter()
     data_time = 0.0
+    warm_info: dict[str, Any] | None = None
+    w = jnp.asarray(w0)
+    stack = ReplayStack.empty(k, basis.size)
+    smin = cond = float("nan")
+    phase = "the data bank"
+
+    def stopped(status: str, reason: str, exc: BaseException | None = None) -> RunResult:
+        timings["data"] = time.perf_counter() - t1
+        metrics = {"data_collection_time": data_time, "stopped_during": phase}
+        return _stopped_result(
+            sc, res, plant, basis, np.asarray(w), metrics, timings, status, reason, exc
+        )
+
     if lrn.data == "bank":
         bank_ctrl = replace(controller, off_policy=lrn.off_policy)
         bank: dict[str, Any] = {"k": k, "n_windows": lrn.bank_windows, "rng": rng}
-        w = jnp.asarray(w0)
-        if lrn.warm_start == "quadratic-pi":
-            # An admissible start from data alone: policy iteration on the game without the
-            # predefined-time penalty (λx = 0), whose value a quadratic basis represents well.
+        try:
+            if lrn.warm_start == "quadratic-pi":
+                phase = "the warm start (policy iteration with λx = 0)"
+                # An admissible start from data alone: policy iteration on the game without
+                # the predefined-time penalty (λx = 0), whose value a quadratic basis
+                # represents well.
+                say(
+                    f"warm start: {lrn.warm_start_rounds} policy-iteration rounds with λx = 0 "
+                    f"(banks of {lrn.bank_windows} windows in ‖x‖ <= {lrn.warm_start_radius:g})"
+                )
+                warm_ctrl = replace(bank_ctrl, game=build_game(sc, plant, 0.0))
+                w, _, _ = policy_iteration(
+                    plant,
+                    warm_ctrl,
+                    w,
+                    rounds=lrn.warm_start_rounds,
+                    radius=lrn.warm_start_radius,
+                    **bank,
+                )
+                data_time += lrn.warm_start_rounds * lrn.bank_windows * params.window
+            elif lrn.warm_start == "koopman":
+                phase = "the Koopman warm start (App. B)"
+                say(
+                    f"Koopman warm start: {lrn.koopman_trajectories} excitation trajectories "
+                    f"of {lrn.koopman_horizon:g} s in ‖x‖ <= {lrn.warm_start_radius:g}"
+                )
+                koop = _koopman(sc, plant, basis, game)
+                w = jnp.asarray(koop.weights)
+                warm_info = koop.summary()
+                data_time += koop.data_time
+                until = lrn.koopman_policy_until
+                controller = replace(
+                    controller,
+                    initial_policy=koop.policy,
+                    initial_policy_until=params.informativity_time if until is None else until,
+                )
+                bank_ctrl = replace(bank_ctrl, initial_policy=koop.policy, initial_policy_until=0.0)
+            if lrn.policy_iterations > 0:
+                phase = "policy iteration"
+                say(
+                    f"{lrn.policy_iterations} policy-iteration rounds with the design's λx = "
+                    f"{game.lambda_x:.4g}"
+                )
+                w, _, _ = policy_iteration(
+                    plant,
+                    bank_ctrl,
+                    w,
+                    rounds=lrn.policy_iterations,
+                    radius=lrn.bank_radius,
+                    **bank,
+                )
+                data_time += lrn.policy_iterations * lrn.bank_windows * params.window
+            phase = "the data bank"
             say(
-                f"warm start: {lrn.warm_start_rounds} policy-iteration rounds with λx = 0 "
-                f"(banks of {lrn.bank_windows} windows in ‖x‖ <= {lrn.warm_start_radius:g})"
+                f"collecting a data bank of {lrn.bank_windows} windows in "
+                f"‖x‖ <= {lrn.bank_radius:g}"
             )
-            warm_ctrl = replace(bank_ctrl, game=build_game(sc, plant, 0.0))
-            w, _, _ = policy_iteration(
-                plant,
-                warm_ctrl,
-                w,
-                rounds=lrn.warm_start_rounds,
-                radius=lrn.warm_start_radius,
-                **bank,
-            )
-            data_time += lrn.warm_start_rounds * lrn.bank_windows * params.window
-        if lrn.policy_iterations > 0:
-            say(
-                f"{lrn.policy_iterations} policy-iteration rounds with the design's λx = "
-                f"{game.lambda_x:.4g}"
-            )
-            w, _, _ = policy_iteration(
-                plant, bank_ctrl, w, rounds=lrn.policy_iterations, radius=lrn.bank_radius, **bank
-            )
-            data_time += lrn.policy_iterations * lrn.bank_windows * params.window
-        say(f"collecting a data bank of {lrn.bank_windows} windows in ‖x‖ <= {lrn.bank_radius:g}")
-        stack = build_stack(plant, bank_ctrl, w, radius=lrn.bank_radius, **bank)
-        data_time += lrn.bank_windows * params.window
+            stack = build_stack(plant, bank_ctrl, w, radius=lrn.bank_radius, **bank)
+            data_time += lrn.bank_windows * params.window
+        except KeyboardInterrupt:
+            raise RunInterrupted(
+                stopped(
+                    "interrupted",
+                    f"interrupted (Ctrl-C) during {phase}, before the run: no trajectory "
+                    "exists (the compiled data loops keep no partial arrays)",
+                )
+            ) from None
+        except ScenarioError:  # an input problem found on the way (e.g. App. B certificate)
+            raise
+        except Exception as exc:  # the plant (user code) or its numbers failed: keep the rest
+            raise RunFailed(stopped("failed", f"{phase} stopped: {_describe(exc)}", exc)) from exc
         w0 = np.asarray(w)
         smin, cond = (float(v) for v in informativity(stack))
         if smin < params.sigma_req:
@@ -319,9 +573,6 @@ def prepare_scenario(
                 f"after the data bank (cond = {cond:.3g}); use more or wider bank windows or a "
                 f"smaller basis"
             )
-    else:
-        stack = ReplayStack.empty(k, basis.size)
-        smin = cond = float("nan")
     timings["data"] = time.perf_counter() - t1
 
     if lrn.sigma_min_source == "stack" and lrn.data == "bank":
@@ -341,6 +592,7 @@ def prepare_scenario(
         stack_sigma=(smin, cond),
         data_time=data_time,
         timings=timings,
+        warm_start=warm_info,
     )
 
 
@@ -372,16 +624,50 @@ def run_prepared(
 
     say(f"simulating {sim.horizon:g} s at dt = {dt:g} s (compiling first)")
     t2 = time.perf_counter()
-    state0 = controller.init(jnp.asarray(w0), stack)
-    _, traj = simulate(
-        plant,
-        controller,
-        x_start,
-        state0,
-        attack=attack,
-        disturbance=disturbance,
-        t_final=sim.horizon,
-    )
+
+    def stopped(status: str, reason: str, exc: BaseException | None = None) -> RunResult:
+        timings["simulate"] = time.perf_counter() - t2
+        metrics = {
+            "data_collection_time": prep.data_time,
+            "sigma_min": smin,
+            "cond": cond,
+            "stopped_during": "the simulation",
+        }
+        return _stopped_result(
+            sc,
+            res,
+            plant,
+            prep.basis,
+            w0,
+            metrics,
+            timings,
+            status,
+            reason,
+            exc,
+            assumptions=exogenous_assumptions(sc, attack, disturbance, None),
+        )
+
+    try:
+        state0 = controller.init(jnp.asarray(w0), stack)
+        _, traj = simulate(
+            plant,
+            controller,
+            x_start,
+            state0,
+            attack=attack,
+            disturbance=disturbance,
+            t_final=sim.horizon,
+        )
+    except KeyboardInterrupt:
+        raise RunInterrupted(
+            stopped(
+                "interrupted",
+                "interrupted (Ctrl-C) during the simulation: the compiled loop keeps no partial "
+                "arrays, so no trajectory was saved; the scenario, design and data bank were",
+            )
+        ) from None
+    except Exception as exc:  # the plant (user code) raised inside the compiled loop
+        return stopped("failed", f"the simulation stopped: {_describe(exc)}", exc)
     timings["simulate"] = time.perf_counter() - t2
 
     status, reason, traj = _check_trajectory(traj, sim.omega_radius)
@@ -403,19 +689,203 @@ def run_prepared(
         u_bar=np.asarray(sc.game.u_bar),
     )
     metrics["data_collection_time"] = prep.data_time
-    return RunResult(sc, res, prep.basis.labels, w0, traj, metrics, status, reason, timings)
+    if prep.warm_start is not None:
+        metrics["warm_start"] = prep.warm_start
+    return RunResult(
+        sc,
+        res,
+        prep.basis.labels,
+        w0,
+        traj,
+        metrics,
+        status,
+        reason,
+        timings,
+        assumptions=exogenous_assumptions(sc, attack, disturbance, traj),
+    )
 
 
 def run_scenario(sc: Scenario, *, progress: Callable[[str], None] | None = None) -> RunResult:
     """Run one scenario end to end (:func:`prepare_scenario` then :func:`run_prepared`).
 
-    Raises :class:`ScenarioError` before any simulation for inputs that cannot run; a run
-    that fails part-way returns ``status = "failed"``.
+    Raises :class:`ScenarioError` before any data collection for inputs that cannot run, and
+    :class:`RunInterrupted` on Ctrl-C (its ``partial`` holds what was computed). A run that
+    stops part-way (the plant raised or returned non-finite values, the state left Ω, the
+    stack stayed uninformative) returns ``status = "failed"`` with the reason.
     """
-    return run_prepared(prepare_scenario(sc, progress=progress), progress=progress)
+    try:
+        prep = prepare_scenario(sc, progress=progress)
+    except RunFailed as exc:
+        return exc.partial
+    return run_prepared(prep, progress=progress)
+
+
+class RunFailed(ValueError):
+    """The data protocol of :func:`prepare_scenario` stopped (the plant raised or returned
+    non-finite values); :attr:`partial` is the ``status = "failed"`` :class:`RunResult`.
+
+    A ``ValueError`` (with the one-line reason) as the data bank's errors were before, so
+    callers that only catch input errors still get a message; :func:`run_scenario` turns
+    it into its ``partial`` result.
+    """
+
+    def __init__(self, partial: RunResult) -> None:
+        super().__init__(partial.reason)
+        self.partial = partial
+
+
+def _describe(exc: BaseException) -> str:
+    """One line naming an exception. JAX wraps an error raised by host code inside the
+    compiled loop (``jax.pure_callback``) in a message that carries its traceback; then the
+    last line, the original ``TypeName: message``, is what the user needs."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    if len(lines) > 1 and any(
+        line.startswith("Traceback") or "Traceback (" in line for line in lines
+    ):
+        return _one_line(f"the plant's code raised {lines[-1]} ({type(exc).__name__})", 300)
+    return _one_line(f"{type(exc).__name__}: {lines[0] if lines else '(no message)'}", 300)
+
+
+def _empty_trajectory(plant: ControlAffinePlant, n_basis: int) -> Trajectory:
+    n, m, s = plant.n_state, plant.n_input, plant.n_disturbance
+    widths = {"x": n, "u": m, "u_learned": m, "a": m, "d": s, "weights": n_basis}
+    return Trajectory(
+        **{
+            f.name: np.empty((0, widths[f.name]) if f.name in widths else (0,))
+            for f in fields(Trajectory)
+        }
+    )
+
+
+def _stopped_result(
+    sc: Scenario,
+    res: DesignResult,
+    plant: ControlAffinePlant,
+    basis: Basis,
+    weights: np.ndarray,
+    metrics: dict[str, Any],
+    timings: dict[str, float],
+    status: str,
+    reason: str,
+    exc: BaseException | None,
+    *,
+    assumptions: dict[str, Any] | None = None,
+) -> RunResult:
+    """A run stopped before the compiled loop returned: no trajectory, the rest kept."""
+    error = None
+    if exc is not None:
+        error = {
+            "type": type(exc).__name__,
+            "message": str(exc),
+            "traceback": traceback.format_exception(exc),
+        }
+    return RunResult(
+        sc,
+        res,
+        basis.labels,
+        np.asarray(weights),
+        _empty_trajectory(plant, basis.size),
+        metrics,
+        status,
+        reason,
+        timings,
+        assumptions=assumptions or {},
+        error=error,
+    )
+
+
+def _assumption(
+    key: str, assumed: float, source: str, signal: Any, observed: np.ndarray | None
+) -> dict[str, Any]:
+    declared = float(getattr(signal, "bound", math.inf))
+    peak = float(np.max(np.linalg.norm(observed, axis=1))) if observed is not None else None
+    if observed is not None and not observed.size:
+        peak = None
+    # A relative slack of 1e-12 so that a signal exactly at its bound counts as within it.
+    slack = 1e-12 * max(1.0, assumed)
+    if peak is not None and peak > assumed + slack:
+        status = "violated"
+        message = f"max ‖·‖ over the run = {peak:.4g} > assumed {assumed:.4g} ({key})"
+    elif declared > assumed + slack:
+        status = "unverified"
+        message = (
+            f"the signal's declared bound {declared:.4g} exceeds the assumed {assumed:.4g} "
+            f"({key}); the run stayed within it"
+            if peak is not None
+            else f"the signal's declared bound {declared:.4g} exceeds the assumed {assumed:.4g}"
+        )
+    else:
+        status = "holds"
+        message = f"declared bound {declared:.4g} <= assumed {assumed:.4g}"
+    return {
+        "key": key,
+        "assumed": assumed,
+        "assumed_from": source,
+        "declared": declared if math.isfinite(declared) else None,
+        "observed_max": peak,
+        "status": status,
+        "message": message,
+    }
+
+
+def exogenous_assumptions(
+    sc: Scenario, attack: Any, disturbance: Any, traj: Trajectory | None
+) -> dict[str, Any]:
+    """Check Assumption ``ass:bounded_exogenous``: ``‖a(t)‖ <= ā`` and ``‖d(t)‖ <= d̄``.
+
+    The assumed bounds are ``signals.attack_bound`` / ``signals.disturbance_bound``, or the
+    paper signals' own bounds when unset. Each entry has ``status``: ``"violated"`` (the run
+    exceeded the bound), ``"unverified"`` (the signal's declared ``bound`` exceeds it, or is
+    unknown, but the run stayed within it) or ``"holds"``.
+    """
+    spec = sc.signals
+    out = {}
+    for key, assumed, paper, signal, values in (
+        ("attack_bound", spec.attack_bound, PaperAttack, attack, None if traj is None else traj.a),
+        (
+            "disturbance_bound",
+            spec.disturbance_bound,
+            PaperDisturbance,
+            disturbance,
+            None if traj is None else traj.d,
+        ),
+    ):
+        source = f"signals.{key}"
+        if assumed is None:
+            assumed, source = paper().bound, "the paper signal's bound"
+        out[key] = _assumption(f"signals.{key}", float(assumed), source, signal, values)
+    return out
+
+
+def _koopman(sc: Scenario, plant: ControlAffinePlant, basis: Basis, game: Game) -> Any:
+    """App. B's warm start for the scenario; ``ScenarioError`` when its certificate fails
+    and ``learner.proceed_without_certificate`` is false."""
+    from ptirl.warmstart import CertificateError, koopman_warm_start
+
+    lrn = sc.learner
+    try:
+        return koopman_warm_start(
+            plant,
+            basis,
+            game,
+            omega_radius=lrn.warm_start_radius,
+            n_traj=lrn.koopman_trajectories,
+            horizon=lrn.koopman_horizon,
+            dt=sc.simulation.dt,
+            seed=sc.seed,
+            proceed_without_certificate=lrn.proceed_without_certificate,
+        )
+    except CertificateError as exc:
+        failed = "; ".join(exc.certificate.failures)
+        raise ScenarioError(
+            f"learner.warm_start = 'koopman': App. B certificate does not hold on "
+            f"‖x‖ <= {lrn.warm_start_radius:g}: {failed}; set "
+            f"learner.proceed_without_certificate = true to run with it anyway"
+        ) from None
 
 
 def replace_critic(controller: IRLController, critic: CriticLaw) -> IRLController:
+    """A copy of ``controller`` with another critic law (same basis, game, data and clock)."""
     return replace(controller, critic=critic)
 
 

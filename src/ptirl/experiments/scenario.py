@@ -16,19 +16,101 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PlainValidator,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
 
 from ptirl.design import DesignParameters
+from ptirl.design.parameters import allowed_range
 
 PAPER_X0 = (1.470, -1.155, 0.420, -0.315)
 
-_CFG = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+#: Most samples ``simulation.horizon / simulation.dt`` a run may take (memory: each sample
+#: stores the state, input, signals and weights).
+MAX_STEPS = 10_000_000
+#: Largest replay stack / data bank a scenario may ask for.
+MAX_WINDOWS = 100_000
+
+# strict: a TOML value of the wrong type (a string or a boolean for a number) is an error,
+# not a silent conversion; integers are still accepted for floats.
+_CFG = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 PosFloat = Annotated[float, Field(gt=0)]
 Matrix = list[list[float]]
 
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _spd_weight(value: Any, info: ValidationInfo) -> list[float] | Matrix:
+    """A weight given as a diagonal (positive numbers) or a symmetric positive-definite matrix.
+
+    The paper requires ``Qx, T, S`` (and ``R``) symmetric positive definite.
+    """
+    allowed = (
+        "allowed: a list of positive numbers (the diagonal) or a square list of lists "
+        "(a symmetric positive-definite matrix)"
+    )
+    if not isinstance(value, list) or not value:
+        raise PydanticCustomError(
+            "spd_type", "{msg}", {"msg": f"must be a non-empty list; {allowed}"}
+        )
+    if all(_is_number(v) for v in value):
+        diag = [float(v) for v in value]
+        bad = [v for v in diag if not (math.isfinite(v) and v > 0.0)]
+        if bad:
+            raise PydanticCustomError(
+                "spd_diagonal",
+                "{msg}",
+                {"msg": f"diagonal entries {bad} are not finite and > 0; {allowed}"},
+            )
+        return diag
+    rows = value
+    if not all(isinstance(r, list) and all(_is_number(v) for v in r) for r in rows):
+        raise PydanticCustomError(
+            "spd_type", "{msg}", {"msg": f"mixes numbers and lists or holds non-numbers; {allowed}"}
+        )
+    n = len(rows)
+    if any(len(r) != n for r in rows):
+        shape = [len(r) for r in rows]
+        raise PydanticCustomError(
+            "spd_shape", "{msg}", {"msg": f"is not square (rows of lengths {shape}); {allowed}"}
+        )
+    m = np.array(rows, dtype=np.float64)
+    if not np.all(np.isfinite(m)):
+        raise PydanticCustomError(
+            "spd_finite", "{msg}", {"msg": f"has non-finite entries; {allowed}"}
+        )
+    scale = max(1.0, float(np.max(np.abs(m))))
+    if not np.allclose(m, m.T, rtol=0.0, atol=1e-12 * scale):
+        raise PydanticCustomError("spd_symmetric", "{msg}", {"msg": f"is not symmetric; {allowed}"})
+    lam = float(np.linalg.eigvalsh(m).min())
+    if not lam > 0.0:
+        raise PydanticCustomError(
+            "spd_definite",
+            "{msg}",
+            {"msg": f"is not positive definite (smallest eigenvalue {lam:.3g}); {allowed}"},
+        )
+    return [[float(v) for v in r] for r in rows]
+
+
+#: ``Qx``, ``T``, ``S``: a diagonal or a symmetric positive-definite matrix (checked).
+SPDWeight = Annotated[list[float] | Matrix, PlainValidator(_spd_weight)]
+
+
 class PlantSpec(BaseModel):
+    """The plant: a built-in model or a user class, and its constructor parameters."""
+
     model_config = _CFG
     model: str = Field(
         "manipulator",
@@ -42,6 +124,8 @@ class PlantSpec(BaseModel):
 
 
 class SignalsSpec(BaseModel):
+    """The exogenous signals a(t), d(t) and the bounds ā, d̄ the design assumes for them."""
+
     model_config = _CFG
     attack: str = Field(
         "paper", description='FDI attack a(t): "paper" | "zero" | "package.module:function"'
@@ -49,22 +133,40 @@ class SignalsSpec(BaseModel):
     disturbance: str = Field(
         "paper", description='disturbance d(t): "paper" | "zero" | "package.module:function"'
     )
+    attack_bound: Annotated[float, Field(ge=0)] | None = Field(
+        None,
+        description="ā: the bound sup ‖a(t)‖ the design assumes (Assumption "
+        "ass:bounded_exogenous) [N·m], >= 0; unset: the paper attack's own bound (3.84 N·m). A run "
+        "whose attack exceeds it proceeds, and summary.json flags the violated assumption",
+    )
+    disturbance_bound: Annotated[float, Field(ge=0)] | None = Field(
+        None,
+        description="d̄: the bound sup ‖d(t)‖ the design assumes [N·m], >= 0; unset: the paper "
+        "disturbance's own bound (0.977 N·m)",
+    )
 
 
 class GameSpec(BaseModel):
     """The constrained zero-sum game (paper §II-B). Vectors are diagonals."""
 
     model_config = _CFG
-    Qx: list[float] | Matrix = Field(
-        [7.0, 6.0, 1.5, 1.2], description="state weight Q_x (diagonal or n×n SPD matrix)"
+    Qx: SPDWeight = Field(
+        [7.0, 6.0, 1.5, 1.2],
+        description="state weight Q_x: n positive numbers (a diagonal) or an n×n symmetric "
+        "positive-definite matrix",
     )
-    R: list[float] = Field(
-        [0.06, 0.06], description="input weight R = diag(r) (eq:input_matrices), r > 0"
+    R: list[PosFloat] = Field(
+        [0.06, 0.06], description="input weight R = diag(r) (eq:input_matrices): m numbers > 0"
     )
-    T: list[float] | Matrix = Field([0.8, 0.8], description="attack weight T (diagonal or m×m SPD)")
-    S: list[float] | Matrix = Field(
+    T: SPDWeight = Field(
+        [0.8, 0.8],
+        description="attack weight T: m positive numbers (a diagonal) or an m×m symmetric "
+        "positive-definite matrix",
+    )
+    S: SPDWeight = Field(
         [1.0, 1.0],
-        description="disturbance weight S (diagonal or s×s SPD). The paper writes S = I4 but the "
+        description="disturbance weight S: s positive numbers (a diagonal) or an s×s symmetric "
+        "positive-definite matrix. The paper writes S = I4 but the "
         "disturbance is a 2-vector torque through M⁻¹, so ptirl uses S = I2 (docs: open choices)",
     )
     gamma_a: PosFloat = Field(3.5, description="attack attenuation level γ_a > 0")
@@ -76,18 +178,26 @@ class GameSpec(BaseModel):
 
 
 class BasisSpec(BaseModel):
+    """The critic basis φ(x): polynomial monomials or Gaussian RBFs (φ(0) = 0 either way)."""
+
     model_config = _CFG
     family: Literal["polynomial", "rbf"] = Field("polynomial", description="critic basis family")
-    degrees: list[Annotated[int, Field(ge=1)]] = Field(
-        [2], description="polynomial: total degrees of the monomials (e.g. [2, 4])"
+    degrees: list[Annotated[int, Field(ge=1, le=12)]] = Field(
+        [2],
+        min_length=1,
+        description="polynomial: total degrees of the monomials (e.g. [2, 4]), each in [1, 12]",
     )
-    n_rbf: Annotated[int, Field(ge=1)] = Field(20, description="rbf: number of Gaussians L")
+    n_rbf: Annotated[int, Field(ge=1, le=10_000)] = Field(
+        20, description="rbf: number of Gaussians L, in [1, 10000]"
+    )
     radius: PosFloat = Field(2.0, description="rbf: centres uniform in the ball of this radius")
     width: PosFloat = Field(1.0, description="rbf: common width σ_j")
     seed: Annotated[int, Field(ge=0)] = Field(0, description="rbf: seed of the centres")
 
 
 class LearnerSpec(BaseModel):
+    """The critic law and the data protocol (data bank or online recording, warm start)."""
+
     model_config = _CFG
     law: Literal["predefined_time", "fixed_time", "gradient"] = Field(
         "predefined_time",
@@ -107,24 +217,43 @@ class LearnerSpec(BaseModel):
         description='"bank": windows measured before online learning across Ω (App. B); '
         '"online": windows recorded along the run while t <= T_E',
     )
-    bank_windows: Annotated[int, Field(ge=1)] = Field(600, description="bank: windows measured")
-    bank_radius: PosFloat = Field(2.0, description="bank: initial states uniform in this ball")
-    warm_start: Literal["none", "quadratic-pi"] = Field(
-        "quadratic-pi",
-        description='admissible start before learning: "none" (use initial_weights as they are) or '
-        '"quadratic-pi" (policy iteration from data on the game with λx = 0, whose value the '
-        "quadratic basis represents; then the design's λx takes over)",
+    bank_windows: Annotated[int, Field(ge=1, le=MAX_WINDOWS)] = Field(
+        600, description="bank: windows measured, in [1, 100000] and >= design.stack_size"
     )
-    warm_start_rounds: Annotated[int, Field(ge=1)] = Field(
-        3, description="quadratic-pi: policy-iteration rounds"
+    bank_radius: PosFloat = Field(2.0, description="bank: initial states uniform in this ball")
+    warm_start: Literal["none", "quadratic-pi", "koopman"] = Field(
+        "quadratic-pi",
+        description='admissible start before learning: "none" (use initial_weights as they are), '
+        '"quadratic-pi" (policy iteration from data on the game with λx = 0, whose value the '
+        'quadratic basis represents; then the design\'s λx takes over) or "koopman" (App. B: '
+        "EDMD predictor, lifted LQR and its certificate on the ball of warm_start_radius; the "
+        "weights fit ψᵀPψ and the Koopman feedback acts until koopman_policy_until)",
+    )
+    koopman_trajectories: Annotated[int, Field(ge=2, le=10000)] = Field(
+        40, description="koopman: excitation trajectories measured, in [2, 10000]"
+    )
+    koopman_horizon: PosFloat = Field(
+        1.0, description="koopman: length of each excitation trajectory [s]"
+    )
+    koopman_policy_until: Annotated[float, Field(ge=0)] | None = Field(
+        None,
+        description="koopman: the warm-start feedback is applied while t < this [s]; "
+        "default (unset): design.informativity_time",
+    )
+    proceed_without_certificate: bool = Field(
+        False,
+        description="koopman: run even if App. B's certificate does not hold (it is reported)",
+    )
+    warm_start_rounds: Annotated[int, Field(ge=1, le=100)] = Field(
+        3, description="quadratic-pi: policy-iteration rounds, in [1, 100]"
     )
     warm_start_radius: PosFloat = Field(
         1.0, description="quadratic-pi: bank initial states uniform in this ball"
     )
-    policy_iterations: Annotated[int, Field(ge=0)] = Field(
+    policy_iterations: Annotated[int, Field(ge=0, le=100)] = Field(
         3,
         description="offline rounds {bank under the current policy -> critic} with the design's "
-        "λx, after the warm start and before the run",
+        "λx, after the warm start and before the run; in [0, 100]",
     )
     probe_amplitude: Annotated[float, Field(ge=0)] = Field(
         0.5, description="probing amplitude on the policy pre-activation (dimensionless)"
@@ -135,8 +264,8 @@ class LearnerSpec(BaseModel):
     recording: Literal["fill", "maximize"] = Field(
         "maximize", description="online recording policy (data = online)"
     )
-    record_every: Annotated[int, Field(ge=1)] = Field(
-        5, description="online: offer every n-th window"
+    record_every: Annotated[int, Field(ge=1, le=MAX_STEPS)] = Field(
+        5, description="online: offer every n-th window (integer >= 1)"
     )
     online_term: bool = Field(True, description="include the current window in the critic loss")
     learn_from: Annotated[float, Field(ge=0)] = Field(0.0, description="critic start time [s]")
@@ -146,10 +275,18 @@ class LearnerSpec(BaseModel):
 
 
 class SimulationSpec(BaseModel):
+    """Initial state, horizon, step, the operating domain Ω and the terminal radius r_x."""
+
     model_config = _CFG
-    x0: list[float] = Field(list(PAPER_X0), description="initial state x(0)")
-    horizon: PosFloat = Field(12.0, description="simulated time [s]")
-    dt: PosFloat = Field(1e-3, description="plant and controller step [s]")
+    x0: list[float] = Field(
+        list(PAPER_X0), min_length=1, description="initial state x(0): n_state numbers"
+    )
+    horizon: PosFloat = Field(
+        12.0, description="simulated time [s], >= design.deadline, at most 1e7 steps of dt"
+    )
+    dt: Annotated[float, Field(ge=1e-6)] = Field(
+        1e-3, description="plant and controller step [s], in [1e-6, 0.05]"
+    )
     omega_radius: PosFloat = Field(
         4.0, description="operating domain Ω = {‖x‖ <= radius}; leaving it stops the run"
     )
@@ -159,8 +296,10 @@ class SimulationSpec(BaseModel):
     @classmethod
     def _dt_small(cls, v: float) -> float:
         if v > 0.05:
-            raise ValueError(
-                f"dt = {v:g} s is too coarse for the window and the RK4 step; use <= 0.05"
+            raise PydanticCustomError(
+                "dt_coarse",
+                "{msg}",
+                {"msg": f"dt = {v:g} s is too coarse for the window and the RK4 step; use <= 0.05"},
             )
         return v
 
@@ -182,26 +321,44 @@ class Scenario(BaseModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
-        lrn = self.learner
+        problems = []
+        lrn, sim, p = self.learner, self.simulation, self.design
         if lrn.law != "predefined_time" and lrn.gain is None:
-            raise ValueError(f"learner.gain is required for law = {lrn.law!r} (a number > 0)")
-        window_steps = self.design.window / self.simulation.dt
-        if abs(window_steps - round(window_steps)) > 1e-9 * window_steps:
-            raise ValueError(
-                f"design.window = {self.design.window:g} s must be a whole number of "
-                f"simulation.dt = {self.simulation.dt:g} s steps"
+            problems.append(f"learner.gain is required for law = {lrn.law!r} (a number > 0)")
+        steps = sim.horizon / sim.dt
+        if steps > MAX_STEPS:
+            problems.append(
+                f"simulation.horizon / simulation.dt = {sim.horizon:g} / {sim.dt:g} = {steps:.3g} "
+                f"steps; allowed: at most {MAX_STEPS:.0e}"
             )
-        if self.simulation.horizon < self.design.deadline and not math.isclose(
-            self.simulation.horizon, self.design.deadline
-        ):
-            raise ValueError(
-                f"simulation.horizon = {self.simulation.horizon:g} s is shorter than the deadline "
-                f"design.deadline = {self.design.deadline:g} s"
+        window_steps = p.window / sim.dt
+        if window_steps > MAX_STEPS:
+            problems.append(
+                f"design.window / simulation.dt = {window_steps:.3g} steps; allowed: at most "
+                f"{MAX_STEPS:.0e}"
             )
-        if lrn.data == "bank" and lrn.bank_windows < self.design.stack_size:
-            raise ValueError(
+        elif abs(window_steps - round(window_steps)) > 1e-9 * window_steps:
+            problems.append(
+                f"design.window = {p.window:g} s must be a whole number of "
+                f"simulation.dt = {sim.dt:g} s steps"
+            )
+        if sim.horizon < p.deadline and not math.isclose(sim.horizon, p.deadline):
+            problems.append(
+                f"simulation.horizon = {sim.horizon:g} s is shorter than the deadline "
+                f"design.deadline = {p.deadline:g} s"
+            )
+        if p.stack_size > MAX_WINDOWS:
+            problems.append(
+                f"design.stack_size = {p.stack_size}; allowed: at most {MAX_WINDOWS} in a scenario"
+            )
+        if lrn.data == "bank" and lrn.bank_windows < p.stack_size:
+            problems.append(
                 f"learner.bank_windows = {lrn.bank_windows} is below design.stack_size = "
-                f"{self.design.stack_size}"
+                f"{p.stack_size}"
+            )
+        if problems:
+            raise PydanticCustomError(
+                "scenario_constraint", "{message}", {"message": "; ".join(problems)}
             )
         return self
 
@@ -218,14 +375,59 @@ def _paper(deadline: float) -> Scenario:
 BUILTIN: dict[str, Scenario] = {s.name: s for s in (_paper(2.2), _paper(10.0))}
 
 
+def _model_at(path: tuple[Any, ...]) -> type[BaseModel] | None:
+    """The schema model that the key path ``path`` (field names) leads to, if any."""
+    model: type[BaseModel] = Scenario
+    for part in path:
+        info = model.model_fields.get(str(part))
+        ann = info.annotation if info is not None else None
+        if not (isinstance(ann, type) and issubclass(ann, BaseModel)):
+            return None
+        model = ann
+    return model
+
+
+def _shown(value: Any, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def format_validation_error(exc: ValidationError) -> str:
-    """All problems of a scenario in one line: ``key.path = value: what is allowed; …``."""
-    parts = []
+    """All problems of a scenario in one line: ``key.path = value: what is allowed; …``.
+
+    Union alternatives of one key are merged (``must be 'zero' or a list``); an unknown key
+    lists the allowed keys of its table; long values are shortened.
+    """
+    merged: dict[tuple[Any, ...], list[str]] = {}
+    values: dict[tuple[Any, ...], Any] = {}
     for err in exc.errors():
-        loc = ".".join(str(p) for p in err["loc"]) or "scenario"
-        value = err.get("input")
-        shown = "" if isinstance(value, dict) else f" = {value!r}"
-        parts.append(f"{loc}{shown}: {err['msg']}")
+        raw = tuple(err["loc"])
+        kind = err["type"]
+        if kind == "extra_forbidden":
+            # The last part is the user's key: keep it whatever it looks like.
+            loc = (*(p for p in raw[:-1] if isinstance(p, int) or str(p).isidentifier()), raw[-1])
+            model = _model_at(loc[:-1])
+            allowed = ", ".join(model.model_fields) if model is not None else "none"
+            msg = f"unknown key; allowed keys here: {allowed}"
+        else:
+            # Union members appear as extra loc parts such as 'list[float]': drop them.
+            loc = tuple(p for p in raw if isinstance(p, int) or str(p).isidentifier())
+            msg = str(err["msg"]).removeprefix("Value error, ")
+            if len(loc) == 2 and loc[0] == "design" and loc[1] in DesignParameters.model_fields:
+                msg += f"; allowed range {allowed_range(str(loc[1]))}"
+        merged.setdefault(loc, [])
+        if msg not in merged[loc]:
+            merged[loc].append(msg)
+        values.setdefault(loc, err.get("input"))
+    parts = []
+    for loc, msgs in merged.items():
+        text = msgs[0] + "".join(" or " + m.removeprefix("Input should be ") for m in msgs[1:])
+        if not loc:
+            parts.append(text)
+            continue
+        value = values[loc]
+        shown = "" if isinstance(value, dict) else f" = {_shown(value)}"
+        parts.append(f"{'.'.join(str(p) for p in loc)}{shown}: {text}")
     return "; ".join(parts)
 
 
@@ -246,10 +448,18 @@ def load_scenario(source: str | Path) -> Scenario:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ValueError(f"cannot read scenario file {name}: {exc}") from None
+    return validate_scenario(data, source=name)
+
+
+def validate_scenario(data: Any, *, source: str = "scenario") -> Scenario:
+    """A dict (e.g. a parsed TOML document) -> :class:`Scenario`, checked against the schema.
+
+    Raises ``ValueError`` naming ``source`` with every problem in one line.
+    """
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
-        raise ValueError(f"invalid scenario {name}: {format_validation_error(exc)}") from None
+        raise ValueError(f"invalid scenario {source}: {format_validation_error(exc)}") from None
 
 
 def _toml_value(value: Any) -> str:

@@ -2,7 +2,9 @@
 
 The controller is built only from what a real controller has: measured states, the known
 input map ``g`` and disturbance map ``k`` (plain functions of ``x``), the game's cost, the
-critic basis and a critic law. It never receives the plant or its drift ``f``. Because
+critic basis and a critic law. It never receives the plant or its drift ``f``: the integral
+form of the HJI equation over a window (``eq:integral_HJI``) needs only measured states and
+the learned running cost (``eq:ideal_learned_running_costs``). Because
 ``step`` is a pure function of ``(state, t, x)`` it can run inside ptirl's compiled
 simulator, inside another integrator, or at a fixed sample rate against hardware.
 
@@ -185,7 +187,11 @@ class IRLController:
     def step(
         self, state: ControllerState, t: jnp.ndarray, x: jnp.ndarray
     ) -> tuple[ControllerState, ControllerOutput]:
-        """Process the sample ``x`` measured at time ``t``; return the input to apply."""
+        """Process the sample ``x`` measured at time ``t``; return the input to apply.
+
+        The online residual is ``e = ωᵀŴ + c = δ/m`` of the current window
+        (``eq:online_delta``, ``eq:normalized_errors``).
+        """
         x = jnp.asarray(x, dtype=jnp.float64)
         w = state.weights
         u_hat, a_hat, d_hat, s_u, cost, jac, g, k = self.policy(w, x)

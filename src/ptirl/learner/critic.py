@@ -1,6 +1,7 @@
 """Critic laws and the implicit ("consistent") step they share.
 
-All three laws are negative gradient flows ``Ẇ = −α ∇L(W)`` of a convex loss built from
+All three laws are negative gradient flows ``Ẇ = −α ∇L(W)`` (``eq:critic_gradient_flow``,
+``eq:critic_objective_gradient``) of a convex loss built from
 the online residual ``e = ωᵀW + c`` and the replay residuals ``e_i = ω_iᵀW + c_i``:
 
 * :class:`PredefinedTimeCritic` -- the two-power loss of ``eq:critic_objective`` with the
@@ -160,6 +161,7 @@ class PredefinedTimeCritic(CriticLaw):
 
     @property
     def exponents(self) -> tuple[float, ...]:
+        """``(γ1, γ2)``: the two powers of ``eq:critic_objective``."""
         return (float(self.gamma1), float(self.gamma2))
 
     @classmethod
@@ -183,6 +185,7 @@ class FixedTimeCritic(CriticLaw):
 
     @property
     def exponents(self) -> tuple[float, ...]:
+        """``(γ1, γ2)``: the two powers of ``eq:critic_objective``."""
         return (float(self.gamma1), float(self.gamma2))
 
 
@@ -198,4 +201,5 @@ class GradientCritic(CriticLaw):
 
     @property
     def exponents(self) -> tuple[float, ...]:
+        """``(1.0,)``: the quadratic loss ``½e²``."""
         return (1.0,)

@@ -38,6 +38,7 @@ class ReplayStack(NamedTuple):
 
     @staticmethod
     def empty(k: int, n_basis: int) -> ReplayStack:
+        """A stack of ``k`` empty rows for a basis of ``n_basis`` functions."""
         return ReplayStack(
             omega=jnp.zeros((k, n_basis)),
             target=jnp.zeros((k,)),
@@ -46,11 +47,16 @@ class ReplayStack(NamedTuple):
 
     @property
     def size(self) -> int:
+        """The capacity ``k`` (filled or not)."""
         return int(self.omega.shape[0])
 
 
 def normalize(dphi: jnp.ndarray, rho: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """``(ω, c) = (Δφ/m, ρ/m)`` with ``m = 1 + ΔφᵀΔφ`` (``eq:online_normalization``)."""
+    """``(ω, c) = (Δφ/m, ρ/m)`` with ``m = 1 + ΔφᵀΔφ`` (``eq:online_normalization``).
+
+    The residual ``e = ωᵀW + c`` is then ``δ/m`` (``eq:normalized_errors``), and
+    ``‖ω‖ = ‖Δφ‖/(1 + ‖Δφ‖²) ≤ ½`` (``eq:normalized_regressor_bound``).
+    """
     m = 1.0 + jnp.dot(dphi, dphi)
     return dphi / m, rho / m
 

@@ -45,6 +45,17 @@ class TwoLinkManipulator(ControlAffinePlant):
         Viscous friction ``D = diag(damping1, damping2)``, ``≥ 0``.
     gravity1, gravity2 : float
         Gravity coefficients of ``G``.
+
+        Examples
+        --------
+        The origin (hanging down) is an equilibrium, and ``g = k``:
+
+        >>> import numpy as np
+        >>> arm = TwoLinkManipulator()
+        >>> np.asarray(arm.drift(np.zeros(4))).tolist()
+        [0.0, 0.0, 0.0, 0.0]
+        >>> bool(np.all(arm.input_map(np.ones(4)) == arm.disturbance_map(np.ones(4))))
+        True
     """
 
     inertia_a: float = 2.70

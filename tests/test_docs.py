@@ -1,0 +1,126 @@
+"""The documentation's generated parts: labels, the theory-to-code table, the references.
+
+The site itself is built by ``python docs/gen_pages.py && mkdocs build --strict`` (in CI);
+these tests check the generator's inputs and outputs without running the tutorials.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).parent.parent
+SPEC = importlib.util.spec_from_file_location("gen_pages", ROOT / "docs" / "gen_pages.py")
+assert SPEC is not None
+assert SPEC.loader is not None
+gen_pages = importlib.util.module_from_spec(SPEC)
+sys.modules["gen_pages"] = gen_pages
+SPEC.loader.exec_module(gen_pages)
+
+
+@pytest.fixture(scope="module")
+def rows() -> list:
+    found, unknown = gen_pages.theory_rows()
+    assert not unknown, f"labels cited in docstrings but not in the paper: {unknown}"
+    return found
+
+
+def test_paper_labels_file_lists_the_papers_labels_once() -> None:
+    labels = gen_pages.paper_labels()
+    assert len(labels) == 178
+    assert list(labels)[:2] == ["sec:problem", "thm:normalized_predefined_time"]
+    for label in ("eq:alpha_practical", "eq:lambda_x", "eq:critic_update", "eq:pointwise_x"):
+        assert labels[label], label
+
+
+def test_every_cited_label_is_a_label_of_the_paper(rows: list) -> None:
+    assert rows  # the fixture asserts that no cited label is unknown
+
+
+def test_the_design_formulas_are_in_the_table_with_their_tests(rows: list) -> None:
+    by_target = {(r[0], r[2].target): r[3] for r in rows}
+    for label, target in (
+        ("eq:alpha_practical", "ptirl.design.gains.alpha_practical"),
+        ("eq:lambda_x", "ptirl.design.gains.lambda_x"),
+        ("eq:deadline_allocation", "ptirl.design.gains.deadline_allocation"),
+        ("eq:nonquadratic_cost", "ptirl.game.control_penalty"),
+        ("eq:critic_update", "ptirl.learner.critic.PredefinedTimeCritic"),
+        ("eq:Vbar_root", "ptirl.design.certificates.Vbar_c"),
+    ):
+        assert (label, target) in by_target, (label, target)
+        assert by_target[(label, target)], f"no test found for {target} ({label})"
+    tests = by_target[("eq:alpha_practical", "ptirl.design.gains.alpha_practical")]
+    assert any(t.startswith("tests/test_design_gains.py::") for t in tests)
+
+
+def test_a_method_is_found_through_its_class(rows: list) -> None:
+    by_target = {r[2].target: r[3] for r in rows}
+    assert any("test_game.py" in t for t in by_target["ptirl.game.Game.paper"])
+
+
+def test_theory_page_is_one_greppable_line_per_pair() -> None:
+    page = gen_pages.theory_to_code()
+    lines = [line for line in page.splitlines() if line.startswith("| `eq:alpha_practical`")]
+    assert lines
+    for line in lines:
+        cells = line.split(" | ")
+        assert len(cells) == 4, line
+    assert "## Labels of the paper that no docstring cites" in page
+    assert re.search(r"^\| `fig:attack` \|", page, re.M)
+
+
+def test_cli_reference_has_every_command() -> None:
+    from ptirl.cli import COMMANDS
+
+    page = gen_pages.cli_reference()
+    assert page.startswith("# Command-line reference")
+    for command in COMMANDS:
+        name = command.__name__.rsplit("._", 1)[-1]
+        assert f"## `ptirl {name}`" in page or f"### `ptirl {name}`" in page, name
+    assert "`--deadline`" in page
+
+
+def test_api_pages_cover_every_public_module_and_are_in_the_nav() -> None:
+    pages = gen_pages.api_pages()
+    text = "\n".join(pages.values())
+    for module in gen_pages.all_modules(private=False):
+        if gen_pages.available(module):
+            assert f"::: {module}\n" in text, module
+    nav = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
+    for rel in pages:
+        assert rel in nav, f"{rel} is generated but not in mkdocs.yml's nav"
+
+
+def test_tutorials_exist_and_are_listed() -> None:
+    nav = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
+    for script, extras in gen_pages.TUTORIAL_LIST:
+        assert (gen_pages.TUTORIALS / script).exists(), script
+        for extra in extras:
+            assert (gen_pages.TUTORIALS / extra).exists(), extra
+        assert f"tutorials/{Path(script).stem}.md" in nav, script
+
+
+def test_griffe_extension_rewrites_roles_and_math() -> None:
+    griffe = pytest.importorskip("griffe", reason="the docs extra is not installed")
+    spec = importlib.util.spec_from_file_location(
+        "griffe_sphinx_roles", ROOT / "docs" / "griffe_sphinx_roles.py"
+    )
+    assert spec is not None
+    assert spec.loader is not None
+    ext = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ext)
+    module = griffe.Module("ptirl")
+    text = ext.convert(
+        module,
+        "See :func:`ptirl.design.design` and :class:`~ptirl.game.Game`, "
+        ":math:`\\alpha_c`.\n\n.. math::\n\n    x = 1\n\nEnd.",
+    )
+    assert '<autoref identifier="ptirl.design.design" optional>' in text
+    assert "<code>Game</code>" in text
+    assert "\\(\\alpha_c\\)" in text
+    assert "\\[\nx = 1\n\\]" in text
+    assert text.endswith("End.")

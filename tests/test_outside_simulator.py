@@ -1,0 +1,72 @@
+"""The controller outside ptirl's simulator: a plain loop around SciPy's ``solve_ivp``.
+
+``docs/tutorials/outside_simulator.py`` drives :class:`ptirl.learner.IRLController` through
+``init``/``step`` from a Python loop with zero-order hold, the plant integrated by SciPy
+(RK45, rtol 1e-10) or by one hand-written RK4 step per sample, with a NumPy plant model that
+shares no code with ptirl's. The same controller and replay stack run in ptirl's simulator
+(RK4 at dt = 1 ms). Tolerances, from the measured differences over 0.3 s:
+
+* critic frozen, RK4 outside: rounding (measured 8e-17 in x) -- asserted 1e-13;
+* critic frozen, RK45 outside: ptirl's RK4 truncation error at 1 ms (measured 1.7e-12 in x,
+  the same with DOP853 at rtol 1e-12, so it is RK4's error and not RK45's) -- asserted 2e-11;
+* critic learning, either integrator: the implicit critic step's Newton stopping rule
+  (relative step 1e-12) carried on by the learning loop (measured 2-4e-9 in x, 1-2e-6 in u,
+  6e-10 relative in W) -- asserted 1e-7, 2e-5 and 1e-8.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent.parent / "docs" / "tutorials"))
+import outside_simulator as tutorial
+
+N_STEPS = 300
+
+
+@pytest.fixture(scope="module")
+def controller():
+    return tutorial.build_controller()
+
+
+def test_numpy_plant_matches_ptirl_plant() -> None:
+    from ptirl.plants import TwoLinkManipulator
+    from ptirl.signals import PaperAttack, PaperDisturbance
+
+    arm = TwoLinkManipulator()
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        x, u, t = rng.normal(size=4), rng.normal(size=2), float(rng.uniform(0, 3))
+        ref = arm.dynamics(x, u, PaperAttack()(t), PaperDisturbance()(t))
+        np.testing.assert_allclose(tutorial.manipulator_rhs(t, x, u), ref, rtol=1e-13, atol=1e-13)
+
+
+def test_frozen_critic_paths_agree_to_the_integrator_error(controller) -> None:
+    ctrl, state0 = controller
+    frozen = replace(ctrl, critic=None)
+    ref = tutorial.run_ptirl(frozen, state0, tutorial.X0, N_STEPS)
+    same_step = tutorial.run_outside(frozen, state0, tutorial.X0, N_STEPS, method="rk4-step")
+    adaptive = tutorial.run_outside(frozen, state0, tutorial.X0, N_STEPS)
+    np.testing.assert_allclose(same_step["x"], ref.x, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(same_step["u"], ref.u, rtol=0, atol=1e-12)
+    d = tutorial.differences(adaptive, ref)
+    assert d["state"] < 2e-11, d
+    assert d["input"] < 2e-10, d
+    assert d["state"] > 1e-14, "RK45 and RK4 should differ by RK4's truncation error"
+
+
+def test_learning_controller_paths_agree(controller) -> None:
+    ctrl, state0 = controller
+    ref = tutorial.run_ptirl(ctrl, state0, tutorial.X0, N_STEPS)
+    mine = tutorial.run_outside(ctrl, state0, tutorial.X0, N_STEPS)
+    assert np.max(np.abs(ref.weights[-1] - ref.weights[0])) > 0.1  # the critic did learn
+    assert np.all(np.abs(mine["u"]) < 8.0)
+    d = tutorial.differences(mine, ref)
+    assert d["state"] < 1e-7, d
+    assert d["input"] < 2e-5, d
+    assert d["weights"] < 1e-8, d
