@@ -325,10 +325,12 @@ class ExcitationData:
 
     @property
     def n_traj(self) -> int:
+        """Number of measured trajectories."""
         return int(self.X.shape[0])
 
     @property
     def n_steps(self) -> int:
+        """Input samples per trajectory."""
         return int(self.U.shape[1])
 
     @property
