@@ -1,0 +1,1857 @@
+"""Reproduce the paper's experiment (§VI, ``sec:simulation``) and check its claims.
+
+:func:`reproduce` runs everything the paper reports and returns a :class:`Reproduction`;
+:func:`write_reproduction` writes the figures (PNG and PDF), ``report.json`` and
+``report.md``. ``ptirl reproduce`` is the command-line form.
+
+What is run
+    * PT-IRL (the predefined-time critic, gains from the design formulas) for ``T_p = 2.2``
+      and ``10 s``, nominal ``x0``, 12 s, under the paper's attack and disturbance.
+    * Five initial states with ``‖x0‖ ≈ 0.55, 1.02, 1.48, 1.94, 2.40``: the nominal direction
+      scaled (the nominal state itself has ``‖x0‖ = 1.9418 ≈ 1.94`` and is used unscaled as
+      the fourth level), for both deadlines (PT-IRL, headline protocol; the paper's
+      multi-IC test is PT-IRL's, the baselines start from the nominal x0).
+    * The baselines (docs/baselines.md): fixed-time IRL (the same two-power law with a fixed
+      gain :data:`FIXED_TIME_GAIN`, not derived from a deadline) and conventional ADP-IRL
+      (the normalised-gradient law with the gain :data:`GRADIENT_GAIN`). All three methods
+      share one :func:`~ptirl.experiments.runner.prepare_scenario` per deadline (the same
+      data bank, replay stack, initial weights, signals, bound and horizon); only the online
+      critic law differs (``run_prepared(..., critic=...)``).
+    * Two data protocols (:data:`PROTOCOLS`), reported side by side: ``"warm-start"`` (the
+      headline, :data:`HEADLINE_PROTOCOL`) starts every critic law from the data-driven warm
+      start (policy iteration with ``λx = 0``) with the stack recorded under that policy, so
+      the critic law does the learning online; ``"offline-pi"`` is ``ptirl run``'s default
+      (three more policy-iteration rounds with the design's ``λx`` before the run), where the
+      offline rounds have already converged on the same stack and the online law has little
+      left to do (run from the nominal x0 only).
+    * At ``T_p = 2.2``, the policy at the start of the online run of each protocol with the
+      critic switched off (what online learning adds). ``variants=True`` (``--variants``)
+      adds the design variants of :data:`VARIANTS`.
+
+The two deadlines are independent and run in two worker processes (``jobs``) when two CPUs
+are available; ``jobs=1`` runs everything in this process.
+
+Claims (SPEC §2, 1–8) are evaluated by the pure functions :func:`claim_1` … :func:`claim_8`
+on a run table (a list of row dicts, :func:`run_row`), so they can be tested on synthetic
+tables. Every claim states its pass criterion; nothing is tuned per claim.
+
+Within one reproduction the compiled closed loops are reused through JAX's persistent
+compilation cache in a temporary directory (removed at the end), unless the user has set
+one already: the 12 s loops of one deadline differ only in their inputs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import ptirl._jax  # noqa: F401  (float64)
+
+# isort: split
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ptirl.design import DesignResult, ResidualConstants, certify, mismatch_coefficients
+from ptirl.experiments.runner import (
+    PreparedScenario,
+    RunResult,
+    prepare_scenario,
+    run_prepared,
+)
+from ptirl.experiments.scenario import BUILTIN, Scenario
+from ptirl.learner import FixedTimeCritic, GradientCritic, PredefinedTimeCritic
+from ptirl.learner.critic import CriticLaw
+
+__all__ = [
+    "CLAIMS",
+    "DEADLINES",
+    "FIXED_TIME_GAIN",
+    "GRADIENT_GAIN",
+    "HEADLINE_PROTOCOL",
+    "IC_LEVELS",
+    "METHODS",
+    "PAPER_DESIGN",
+    "PROTOCOLS",
+    "Protocol",
+    "Reproduction",
+    "certificate_check",
+    "claim_1",
+    "claim_2",
+    "claim_3",
+    "claim_4",
+    "claim_5",
+    "claim_6",
+    "claim_7",
+    "claim_8",
+    "default_jobs",
+    "design_entries",
+    "evaluate_claims",
+    "initial_states",
+    "make_figures",
+    "method_critic",
+    "report_markdown",
+    "reproduce",
+    "run_row",
+    "scenario_for",
+    "settling_time",
+    "sigma_growth",
+    "weight_path_fraction",
+    "write_reproduction",
+]
+
+DEADLINES = (2.2, 10.0)
+#: ``‖x0‖`` levels of the multi-initial-condition test (§VI).
+IC_LEVELS = (0.55, 1.02, 1.48, 1.94, 2.40)
+QUICK_IC_LEVELS = (1.94, 2.40)
+#: The level the nominal ``x0`` stands for (its norm is 1.9418).
+NOMINAL_LEVEL = 1.94
+
+#: Gain of the fixed-time IRL baseline: one round number for both deadlines, below both
+#: deadline-derived ``α_c`` (2.9e3 and 1.1e4), so the baseline gets no deadline information.
+FIXED_TIME_GAIN = 1.0e3
+#: Gain of the conventional ADP-IRL baseline (normalised gradient on ``½e²``), the same number.
+GRADIENT_GAIN = 1.0e3
+
+#: The methods, in table order: key -> label.
+METHODS: dict[str, str] = {
+    "pt-irl": "PT-IRL",
+    "fixed-time-irl": "Fixed-time IRL",
+    "adp-irl": "ADP-IRL",
+}
+
+#: Relative tolerance of the critic settling time: ``‖W(t) − W(end)‖ ≤ SETTLE_TOL ‖W(end)‖``.
+SETTLE_TOL = 1e-3
+#: Share of ``ū`` above which the input counts as "at the bound" (claims 4, 5, 8).
+NEAR_BOUND = 0.9
+#: The paper's design numbers (§VI): T_p -> name -> value.
+PAPER_DESIGN: dict[float, dict[str, Any]] = {
+    2.2: {
+        "T_W": 0.555,
+        "T_X": 1.295,
+        "lambda_x": 4.137109e1,
+        "alpha_c": 1.064897e4,
+        "alpha_binding": "critic",
+    },
+    10.0: {
+        "T_W": 2.895,
+        "T_X": 6.755,
+        "lambda_x": 7.931245,
+        "alpha_c": 2.876914e3,
+        "alpha_binding": "closed_loop_high",
+    },
+}
+DESIGN_RTOL = 1e-6
+
+# What the research helper measured with frozen-policy experiments outside this command
+# (issue notes); shown in the variants table, clearly labelled.
+SEPARATE_VARIANTS: tuple[dict[str, Any], ...] = (
+    {
+        "name": "warm start only, policy frozen (λx = 0 PI)",
+        "basis": "quadratic (10)",
+        "data": "banks of 600 windows",
+        "pi_rounds": 0,
+        "warm_start": "quadratic-pi (3 rounds)",
+        "probing": "0.5",
+        "state_norm_at_2.2": 0.143,
+        "entry_time": None,
+        "max_abs_u": None,
+    },
+    {
+        "name": "quadratic + (xᵀP̂x)^{3/4} (PowerBasis, P̂ from the learned form, two stages)",
+        "basis": "quadratic (10) + PowerBasis",
+        "data": "banks of 600 windows",
+        "pi_rounds": "chained over two stages",
+        "warm_start": "quadratic-pi",
+        "probing": "0.5",
+        "state_norm_at_2.2": 0.122,
+        "entry_time": 3.2,
+        "max_abs_u": None,
+    },
+)
+SEPARATE_SOURCE = "measured separately (see issue notes)"
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A data protocol: updates of ``scenario.learner`` on top of the built-in scenario."""
+
+    name: str
+    description: str
+    learner: Mapping[str, Any]
+
+
+PROTOCOLS: dict[str, Protocol] = {
+    "warm-start": Protocol(
+        "warm-start",
+        "warm start by 3 policy-iteration rounds with λx = 0, then the replay stack recorded "
+        "under the warm-start policy (policy_iterations = 0): every critic law starts from the "
+        "same weights and does the learning online",
+        {"policy_iterations": 0},
+    ),
+    "offline-pi": Protocol(
+        "offline-pi",
+        "`ptirl run` default: the warm start, then 3 offline policy-iteration rounds with the "
+        "design's λx on fresh banks, then the stack; the online critic starts where the offline "
+        "rounds converged",
+        {},
+    ),
+}
+#: The protocol of the headline claims, chosen before measuring: the paper's claims 2, 7 and
+#: 8 are about what the critic law does while it learns; under ``"offline-pi"`` the law
+#: starts at the fixed point of the same stack and has nothing left to learn, so those
+#: claims would test nothing.
+HEADLINE_PROTOCOL = "warm-start"
+
+#: Coarser settings of ``--quick`` (CI smoke test): the numbers are not the reproduction's.
+QUICK_LEARNER = {"bank_windows": 250, "warm_start_rounds": 1}
+QUICK_PI_ROUNDS = 1
+QUICK_SIMULATION = {"horizon": 10.0, "dt": 2e-3}
+
+#: Design variants run by ``--variants`` at ``T_p = 2.2`` (PT-IRL, nominal x0):
+#: name -> (scenario updates by section, what changes).
+VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
+    "paper literal (W0 = 0, no warm start, no PI)": {
+        "learner": {"warm_start": "none", "policy_iterations": 0}
+    },
+    "paper literal, online recording while t <= T_E": {
+        "learner": {"data": "online", "warm_start": "none", "policy_iterations": 0}
+    },
+    "offline-pi, 6 PI rounds": {"learner": {"policy_iterations": 6}},
+    "offline-pi, no probing": {"learner": {"probe_amplitude": 0.0}},
+    "offline-pi, no off-policy correction": {"learner": {"off_policy": "off"}},
+    "offline-pi, bank radius 1": {"learner": {"bank_radius": 1.0}},
+    "offline-pi, α_c from the stack's σ_min": {"learner": {"sigma_min_source": "stack"}},
+    "warm-start, quadratic + quartic basis": {
+        "learner": {"policy_iterations": 0},
+        "basis": {"degrees": [2, 4]},
+    },
+    "offline-pi, 20 Gaussian RBFs (paper text)": {"basis": {"family": "rbf", "n_rbf": 20}},
+}
+
+Progress = Callable[[str], None]
+
+
+# --------------------------------------------------------------------------- building blocks
+
+
+def scenario_for(deadline: float, protocol: str, *, quick: bool = False) -> Scenario:
+    """The built-in paper scenario for ``deadline`` under ``protocol`` (and ``--quick``)."""
+    base = BUILTIN[f"paper-tp{deadline:g}"]
+    data = base.model_dump()
+    data["name"] = f"{base.name}-{protocol}" + ("-quick" if quick else "")
+    data["learner"].update(PROTOCOLS[protocol].learner)
+    if quick:
+        data["learner"].update(QUICK_LEARNER)
+        if data["learner"]["policy_iterations"] > 0:
+            data["learner"]["policy_iterations"] = QUICK_PI_ROUNDS
+        data["simulation"].update(QUICK_SIMULATION)
+    return Scenario.model_validate(data)
+
+
+def initial_states(
+    x0_nominal: Sequence[float], levels: Sequence[float] = IC_LEVELS
+) -> list[tuple[str, np.ndarray]]:
+    """``(label, x0)`` for each level: the nominal direction scaled to ``‖x0‖ = level``.
+
+    The level :data:`NOMINAL_LEVEL` is the nominal state itself (``‖x0‖ = 1.9418``), label
+    ``"nominal"``; the others are labelled ``"|x0|=0.55"`` etc.
+    """
+    x_nom = np.asarray(x0_nominal, dtype=float)
+    norm = float(np.linalg.norm(x_nom))
+    out = []
+    for level in levels:
+        if math.isclose(level, NOMINAL_LEVEL) and abs(norm - level) < 0.005:
+            out.append(("nominal", x_nom.copy()))
+        else:
+            out.append((f"|x0|={level:.2f}", x_nom * (level / norm)))
+    return out
+
+
+def method_critic(method: str, res: DesignResult) -> CriticLaw:
+    """The online critic law of a method; PT-IRL takes ``α_c`` from the design ``res``."""
+    p = res.parameters
+    if method == "pt-irl":
+        return PredefinedTimeCritic.from_design(res)
+    if method == "fixed-time-irl":
+        return FixedTimeCritic(gain=FIXED_TIME_GAIN, gamma1=p.gamma1, gamma2=p.gamma2)
+    if method == "adp-irl":
+        return GradientCritic(gain=GRADIENT_GAIN)
+    raise ValueError(f"method = {method!r}; allowed: {', '.join(METHODS)}")
+
+
+def settling_time(t: np.ndarray, weights: np.ndarray, tol: float = SETTLE_TOL) -> float | None:
+    """First time after which ``‖W(t) − W(end)‖ ≤ tol · ‖W(end)‖`` for the rest of the run."""
+    if len(t) == 0:
+        return None
+    w_end = weights[-1]
+    dev = np.linalg.norm(weights - w_end, axis=1)
+    outside = np.nonzero(dev > tol * max(float(np.linalg.norm(w_end)), 1e-300))[0]
+    if outside.size == 0:
+        return float(t[0])
+    last = int(outside[-1])
+    return None if last == len(t) - 1 else float(t[last + 1])
+
+
+def weight_path_fraction(
+    t: np.ndarray, weights: np.ndarray, w_initial: np.ndarray, until: float
+) -> float:
+    """Share of the weight path length ``∫‖Ẇ‖dt`` travelled by ``t = until``.
+
+    The path starts at ``w_initial`` (the weights before the first update at ``t = 0``).
+    Returns 1 when the weights never move.
+    """
+    path = np.vstack([np.asarray(w_initial, dtype=float)[None], weights])
+    steps = np.linalg.norm(np.diff(path, axis=0), axis=1)  # steps[j]: the update at t[j]
+    total = float(np.sum(steps))
+    if total == 0.0:
+        return 1.0
+    return float(np.sum(steps[t <= until + 1e-12]) / total)
+
+
+def sigma_growth(omega: np.ndarray, filled: np.ndarray) -> np.ndarray:
+    """``σ_min`` of the first ``j`` filled stack rows, ``j = 1 … k`` (0 until N rows)."""
+    rows = np.asarray(omega)[np.asarray(filled, dtype=bool)]
+    n = rows.shape[1]
+    gram = np.zeros((n, n))
+    out = np.zeros(len(rows))
+    for j, row in enumerate(rows):
+        gram += np.outer(row, row)
+        if j + 1 >= n:
+            out[j] = math.sqrt(max(float(np.linalg.eigvalsh(gram)[0]), 0.0))
+    return out
+
+
+def _finite(v: Any) -> float | None:
+    if v is None:
+        return None
+    f = float(v)
+    return f if math.isfinite(f) else None
+
+
+def run_row(
+    result: RunResult,
+    *,
+    protocol: str,
+    method: str,
+    ic: str,
+    x0: np.ndarray,
+    u_bar: Sequence[float],
+) -> dict[str, Any]:
+    """One row of the run table (JSON-ready): what the claims are evaluated on."""
+    m = result.metrics
+    traj = result.trajectory
+    deadline = float(result.design.T_p)
+    near = None
+    change = None
+    if len(traj.t) > 1:
+        dt = float(traj.t[1] - traj.t[0])
+        ratio = np.max(np.abs(traj.u) / np.asarray(u_bar, dtype=float)[None, :], axis=1)
+        near = float(np.sum((ratio >= NEAR_BOUND) & (traj.t <= deadline)) * dt)
+        w0 = np.asarray(result.weights_initial, dtype=float)
+        change = float(np.linalg.norm(traj.weights[-1] - w0)) / max(
+            float(np.linalg.norm(w0)), 1e-300
+        )
+    return {
+        "protocol": protocol,
+        "method": method,
+        "deadline": deadline,
+        "ic": ic,
+        "x0_norm": float(np.linalg.norm(x0)),
+        "status": result.status,
+        "reason": result.reason,
+        "state_norm_at_deadline": _finite(m.get("state_norm_at_deadline")),
+        "entry_time": _finite(m.get("entry_time")),
+        "max_abs_u": _finite(m.get("max_abs_u")),
+        "u_bound_respected": bool(m.get("u_bound_respected", False)),
+        "final_state_norm": _finite(m.get("final_state_norm")),
+        "time_near_bound": near,
+        "weight_change": change,
+    }
+
+
+# --------------------------------------------------------------------------- claims
+
+#: id -> (what the paper claims, the paper's number(s)); the pass criterion is added by the
+#: claim function.
+CLAIMS: dict[int, tuple[str, str]] = {
+    1: (
+        "σ_req is reached before T_E; σ_min of the stack then ≈ 1.24e-1.",
+        "σ_req = 3e-2 reached at ≈ 0.13 s < T_E = 0.30 s; σ_min ≈ 1.24e-1",
+    ),
+    2: (
+        "Most critic-weight motion happens in the first 0.05 s; both deadlines give nearly "
+        "the same weights.",
+        "most motion within 5e-2 s; weight solutions essentially identical",
+    ),
+    3: (
+        "T_p = 2.2 s: the state is near the origin much faster than with 10 s; "
+        "‖x(2.2)‖ ≈ 1e-2 < r_x = 0.04.",
+        "‖x(2.2)‖ ≈ 1e-2",
+    ),
+    4: (
+        "T_p = 2.2 s: one control channel reaches ≈ ū = 8 for a finite interval; |u_j| < 8 "
+        "always (hard constraint).",
+        "peak |u| ≈ 8, |u_j| < 8",
+    ),
+    5: (
+        "T_p = 10 s: large actuator margin; all five initial conditions enter r_x well before "
+        "10 s.",
+        "all five ICs inside r_x well before 10 s",
+    ),
+    6: (
+        "T_p = 2.2 s, multi-IC: closer ICs enter r_x by ≈ T_p; the farthest (‖x0‖ = 2.40) is "
+        "slightly above r_x at T_p and enters shortly after.",
+        "ICs with ‖x0‖ ≤ 1.94 inside r_x by ≈ 2.2 s; ‖x0‖ = 2.40 shortly after",
+    ),
+    7: (
+        "At 2.2 s, Fixed-time IRL and ADP-IRL state norms are about one order larger than "
+        "PT-IRL's; at 10 s all three are small.",
+        "baselines ≈ 10× PT-IRL at T_p = 2.2; all small at T_p = 10",
+    ),
+    8: (
+        "Peak |u|: PT-IRL ≈ 8 at T_p = 2.2; the baselines ≈ 6–6.5.",
+        "PT-IRL ≈ 8; baselines ≈ 6–6.5",
+    ),
+}
+
+
+def _entry(cid: int, criterion: str, measured: str, ok: bool, **values: Any) -> dict[str, Any]:
+    claim, paper = CLAIMS[cid]
+    return {
+        "id": cid,
+        "claim": f"{claim} Pass if {criterion}",
+        "paper": paper,
+        "measured": measured,
+        "pass": bool(ok),
+        "values": values,
+    }
+
+
+def _rows(
+    rows: Sequence[Mapping[str, Any]],
+    *,
+    method: str = "pt-irl",
+    deadline: float | None = None,
+    ic: str | None = None,
+) -> list[Mapping[str, Any]]:
+    return [
+        r
+        for r in rows
+        if r["method"] == method
+        and (deadline is None or math.isclose(r["deadline"], deadline))
+        and (ic is None or r["ic"] == ic)
+    ]
+
+
+def _one(rows: Sequence[Mapping[str, Any]], **kw: Any) -> Mapping[str, Any] | None:
+    found = _rows(rows, **kw)
+    return found[0] if found else None
+
+
+def _num(v: Any, fmt: str = ".3g") -> str:
+    return "—" if v is None else format(v, fmt)
+
+
+def _inf(v: Any) -> float:
+    return math.inf if v is None else float(v)
+
+
+def claim_1(
+    stacks: Mapping[float, Mapping[str, Any]], *, T_E: float, sigma_req: float
+) -> dict[str, Any]:
+    """Informativity. ``stacks``: deadline -> ``{sigma_min, cond, informativity_time,
+    data_time}`` (the replay stack each deadline's runs used)."""
+    ok = bool(stacks)
+    parts = []
+    for d, s in sorted(stacks.items()):
+        t_inf = s.get("informativity_time")
+        smin = s.get("sigma_min")
+        good = t_inf is not None and t_inf <= T_E and smin is not None and smin >= sigma_req
+        ok = ok and good
+        parts.append(
+            f"T_p = {d:g}: σ_min = {_num(smin)} (cond {_num(s.get('cond'))}) from t = "
+            f"{_num(t_inf, 'g')} s"
+        )
+    data_time = max((s.get("data_time") or 0.0) for s in stacks.values()) if stacks else 0.0
+    measured = (
+        "; ".join(parts) + f". The replay stack comes from a data bank collected before t = 0 "
+        f"(up to {data_time:g} s of short experiments, not charged to the online clock; the "
+        "design still books T_E), so σ_req holds from t = 0 and the paper's 0.13 s has no "
+        "online counterpart."
+    )
+    return _entry(
+        1,
+        f"σ_min(Ω̄) ≥ σ_req = {sigma_req:g} holds at some t ≤ T_E = {T_E:g} s for every "
+        "deadline's stack.",
+        measured,
+        ok,
+        stacks={str(k): dict(v) for k, v in stacks.items()},
+    )
+
+
+def claim_2(weights: Mapping[float, Mapping[str, Any]], *, window: float = 0.05) -> dict[str, Any]:
+    """Fast critic transient. ``weights``: deadline -> ``{path_fraction, w_final}`` of PT-IRL
+    at the nominal x0 (``path_fraction``: share of ``∫‖Ẇ‖dt`` done by ``window``)."""
+    fr = {d: float(v["path_fraction"]) for d, v in weights.items()}
+    ok_fast = bool(fr) and all(f >= 0.5 for f in fr.values())
+    rel = None
+    if 2.2 in weights and 10.0 in weights:
+        w_a = np.asarray(weights[2.2]["w_final"], dtype=float)
+        w_b = np.asarray(weights[10.0]["w_final"], dtype=float)
+        rel = float(np.linalg.norm(w_a - w_b)) / max(float(np.linalg.norm(w_b)), 1e-300)
+    ok = ok_fast and rel is not None and rel < 0.1
+    measured = (
+        ", ".join(
+            f"T_p = {d:g}: {100 * f:.1f} % of the path by {window:g} s" for d, f in fr.items()
+        )
+        + f"; ‖W_2.2 − W_10‖/‖W_10‖ = {_num(rel)} (final weights)"
+    )
+    return _entry(
+        2,
+        f"for both deadlines at least 50 % of the weight path length ∫‖Ẇ‖dt is done by "
+        f"{window:g} s, and ‖W_2.2(end) − W_10(end)‖/‖W_10(end)‖ < 0.1.",
+        measured,
+        ok,
+        path_fraction={str(k): v for k, v in fr.items()},
+        relative_difference=rel,
+    )
+
+
+def claim_3(rows: Sequence[Mapping[str, Any]], *, r_x: float = 0.04) -> dict[str, Any]:
+    """‖x(2.2)‖ < r_x for PT-IRL at T_p = 2.2 (nominal) and faster entry than at 10 s."""
+    a = _one(rows, deadline=2.2, ic="nominal")
+    b = _one(rows, deadline=10.0, ic="nominal")
+    n = None if a is None else a["state_norm_at_deadline"]
+    e_a = None if a is None else a["entry_time"]
+    e_b = None if b is None else b["entry_time"]
+    ok = (
+        a is not None
+        and a["status"] == "ok"
+        and n is not None
+        and n < r_x
+        and _inf(e_a) < _inf(e_b)
+    )
+    measured = (
+        f"‖x(2.2)‖ = {_num(n)}; entry into r_x at {_num(e_a, '.3g')} s (T_p = 2.2) vs "
+        f"{_num(e_b, '.3g')} s (T_p = 10)"
+    )
+    return _entry(
+        3,
+        f"PT-IRL at T_p = 2.2 s from the nominal x0 has ‖x(2.2)‖ < r_x = {r_x:g} and enters "
+        "r_x earlier than at T_p = 10 s.",
+        measured,
+        ok,
+        state_norm_at_deadline=n,
+        entry_time_2_2=e_a,
+        entry_time_10=e_b,
+    )
+
+
+def claim_4(rows: Sequence[Mapping[str, Any]], *, u_bar: float = 8.0) -> dict[str, Any]:
+    """Peak |u| of PT-IRL at 2.2 s within 10 % of ū, and |u_j| < ū in every run."""
+    a = _one(rows, deadline=2.2, ic="nominal")
+    peak = None if a is None else a["max_abs_u"]
+    all_ok = bool(rows) and all(r["u_bound_respected"] for r in rows)
+    near = None if a is None else a.get("time_near_bound")
+    ok = a is not None and peak is not None and NEAR_BOUND * u_bar <= peak < u_bar and all_ok
+    measured = (
+        f"peak |u| = {_num(peak, '.6g')} (T_p = 2.2, nominal), {_num(near, '.3g')} s with "
+        f"max_j |u_j| ≥ {NEAR_BOUND:g} ū before T_p; |u_j| < ū in "
+        f"{sum(bool(r['u_bound_respected']) for r in rows)} of {len(rows)} runs"
+    )
+    return _entry(
+        4,
+        f"PT-IRL's peak |u| at T_p = 2.2 s (nominal x0) is in [{NEAR_BOUND:g} ū, ū) = "
+        f"[{NEAR_BOUND * u_bar:g}, {u_bar:g}) and |u_j(t)| < ū at every sample of every run.",
+        measured,
+        ok,
+        max_abs_u=peak,
+        time_near_bound=near,
+        all_runs_respect_bound=all_ok,
+    )
+
+
+def claim_5(rows: Sequence[Mapping[str, Any]], *, deadline: float = 10.0) -> dict[str, Any]:
+    """All ICs of PT-IRL at T_p = 10 inside r_x before 10 s (margin reported)."""
+    ics = _rows(rows, deadline=deadline)
+    entries = {r["ic"]: r["entry_time"] for r in ics}
+    ok = bool(ics) and all(r["status"] == "ok" and _inf(r["entry_time"]) < deadline for r in ics)
+    a = _one(rows, deadline=deadline, ic="nominal")
+    peak = None if a is None else a["max_abs_u"]
+    near = None if a is None else a.get("time_near_bound")
+    measured = (
+        ", ".join(f"{k}: {_num(v, '.3g')} s" for k, v in entries.items())
+        + f" ({len(ics)} ICs); actuator margin (nominal): peak |u| = {_num(peak, '.4g')}, "
+        f"{_num(near, '.3g')} s of [0, {deadline:g}] s with max_j |u_j| ≥ {NEAR_BOUND:g} ū"
+    )
+    return _entry(
+        5,
+        f"every initial condition of the multi-IC test enters r_x (and stays) before "
+        f"{deadline:g} s with PT-IRL at T_p = {deadline:g} s (the margin is reported, not "
+        "scored).",
+        measured,
+        ok,
+        entry_times=entries,
+        max_abs_u=peak,
+        time_near_bound=near,
+    )
+
+
+def claim_6(rows: Sequence[Mapping[str, Any]], *, deadline: float = 2.2) -> dict[str, Any]:
+    """Multi-IC at T_p = 2.2: closer ICs enter by ≈ T_p, the farthest shortly after."""
+    ics = sorted(_rows(rows, deadline=deadline), key=lambda r: r["x0_norm"])
+    if not ics:
+        return _entry(6, "(no runs)", "no multi-IC runs", False)
+    far = ics[-1]
+    near = ics[:-1]
+    ok = (
+        all(_inf(r["entry_time"]) <= 1.1 * deadline for r in near)
+        and _inf(far["entry_time"]) <= 1.5 * deadline
+    )
+    measured = ", ".join(
+        f"‖x0‖ = {r['x0_norm']:.2f}: ‖x(T_p)‖ = {_num(r['state_norm_at_deadline'])}, entry "
+        f"{_num(r['entry_time'], '.3g')} s"
+        for r in ics
+    )
+    return _entry(
+        6,
+        f"with PT-IRL at T_p = {deadline:g} s every IC but the farthest enters r_x by "
+        f"1.1 T_p = {1.1 * deadline:.3g} s and the farthest by 1.5 T_p = {1.5 * deadline:.3g} s.",
+        measured,
+        ok,
+        entry_times={f"{r['x0_norm']:.2f}": r["entry_time"] for r in ics},
+    )
+
+
+def claim_7(rows: Sequence[Mapping[str, Any]], *, r_x: float = 0.04) -> dict[str, Any]:
+    """Baselines ≥ 5× PT-IRL's ‖x(2.2)‖ at T_p = 2.2; all three < r_x at T_p = 10."""
+    pt = _one(rows, deadline=2.2, ic="nominal")
+    ratios: dict[str, float | None] = {}
+    ok = pt is not None and pt["state_norm_at_deadline"] is not None
+    for m in ("fixed-time-irl", "adp-irl"):
+        b = _one(rows, method=m, deadline=2.2, ic="nominal")
+        if b is None or pt is None or pt["state_norm_at_deadline"] in (None, 0.0):
+            ratios[m] = None
+            ok = False
+            continue
+        ratio = _inf(b["state_norm_at_deadline"]) / float(pt["state_norm_at_deadline"])
+        ratios[m] = ratio if math.isfinite(ratio) else None
+        ok = ok and ratio >= 5.0
+    at10 = {m: _one(rows, method=m, deadline=10.0, ic="nominal") for m in METHODS}
+    small = {m: (None if r is None else r["state_norm_at_deadline"]) for m, r in at10.items()}
+    ok = ok and all(v is not None and v < r_x for v in small.values())
+    at22 = {m: _one(rows, method=m, deadline=2.2, ic="nominal") for m in METHODS}
+    norms22 = {m: (None if r is None else r["state_norm_at_deadline"]) for m, r in at22.items()}
+    measured = (
+        f"‖x(2.2)‖: PT-IRL {_num(norms22['pt-irl'])}, "
+        + ", ".join(f"{METHODS[m]} {_num(norms22[m])} (ratio {_num(ratios[m])})" for m in ratios)
+        + "; ‖x(10)‖ at T_p = 10: "
+        + ", ".join(f"{METHODS[m]} {_num(v)}" for m, v in small.items())
+    )
+    return _entry(
+        7,
+        "at T_p = 2.2 s (nominal x0) both baselines' ‖x(2.2)‖ are at least 5× PT-IRL's, and at "
+        f"T_p = 10 s all three ‖x(10)‖ < r_x = {r_x:g}.",
+        measured,
+        ok,
+        ratios=ratios,
+        state_norm_at_10=small,
+    )
+
+
+def claim_8(rows: Sequence[Mapping[str, Any]], *, u_bar: float = 8.0) -> dict[str, Any]:
+    """Peak |u| at T_p = 2.2: PT-IRL within 10 % of ū; baselines in 6–6.5 ± 10 %."""
+    lo, hi = 0.9 * 6.0, 1.1 * 6.5
+    peaks = {
+        m: (None if r is None else r["max_abs_u"])
+        for m, r in ((m, _one(rows, method=m, deadline=2.2, ic="nominal")) for m in METHODS)
+    }
+    pt = peaks.get("pt-irl")
+    ok = pt is not None and pt >= NEAR_BOUND * u_bar
+    for m in ("fixed-time-irl", "adp-irl"):
+        v = peaks.get(m)
+        ok = ok and v is not None and lo <= v <= hi
+    measured = ", ".join(f"{METHODS[m]} {_num(v, '.6g')}" for m, v in peaks.items())
+    return _entry(
+        8,
+        f"at T_p = 2.2 s (nominal x0) PT-IRL's peak |u| ≥ {NEAR_BOUND:g} ū = "
+        f"{NEAR_BOUND * u_bar:g} and each baseline's peak is in [0.9·6, 1.1·6.5] = "
+        f"[{lo:.3g}, {hi:.3g}].",
+        measured,
+        ok,
+        max_abs_u=peaks,
+    )
+
+
+def evaluate_claims(
+    rows: Sequence[Mapping[str, Any]],
+    *,
+    stacks: Mapping[float, Mapping[str, Any]],
+    weights: Mapping[float, Mapping[str, Any]],
+    T_E: float = 0.3,
+    sigma_req: float = 3e-2,
+    window: float = 0.05,
+    r_x: float = 0.04,
+    u_bar: float = 8.0,
+    multi_ic: bool = True,
+) -> list[dict[str, Any]]:
+    """Claims 1–8 on one protocol's run table (rows of :func:`run_row`); without the
+    multi-initial-condition runs (``multi_ic = False``) claims 5 and 6 are left out."""
+    entries = [
+        claim_1(stacks, T_E=T_E, sigma_req=sigma_req),
+        claim_2(weights, window=window),
+        claim_3(rows, r_x=r_x),
+        claim_4(rows, u_bar=u_bar),
+        claim_5(rows),
+        claim_6(rows),
+        claim_7(rows, r_x=r_x),
+        claim_8(rows, u_bar=u_bar),
+    ]
+    return [e for e in entries if multi_ic or e["id"] not in (5, 6)]
+
+
+def design_entries(designs: Mapping[float, DesignResult]) -> list[dict[str, Any]]:
+    """The design numbers against the paper's (SPEC §2), one entry per number."""
+    names = {
+        "T_W": "critic horizon T_W [s] (eq:deadline_allocation)",
+        "T_X": "closed-loop horizon T_X [s] (eq:deadline_allocation)",
+        "lambda_x": "state-penalty gain λx (eq:lambda_x)",
+        "alpha_c": "critic gain α_c (eq:alpha_practical, eq:alpha_closed)",
+        "alpha_binding": "binding α_c bound",
+    }
+    out = []
+    for d, res in sorted(designs.items()):
+        paper = PAPER_DESIGN.get(float(d))
+        if paper is None:
+            continue
+        for key, text in names.items():
+            value = getattr(res, key)
+            ref = paper[key]
+            if isinstance(ref, str):
+                ok = value == ref
+                crit = "the same bound binds"
+                shown = str(value)
+            else:
+                ok = abs(float(value) - ref) <= DESIGN_RTOL * abs(ref)
+                crit = f"|measured − paper| ≤ {DESIGN_RTOL:g}·|paper| (7 printed digits)"
+                shown = f"{float(value):.7g}"
+            out.append(
+                {
+                    "id": f"design.T_p={d:g}.{key}",
+                    "claim": f"{text} at T_p = {d:g} s. Pass if {crit}.",
+                    "paper": ref if isinstance(ref, str) else f"{ref:.7g}",
+                    "measured": shown,
+                    "pass": bool(ok),
+                    "value": value if isinstance(value, str) else float(value),
+                }
+            )
+    return out
+
+
+# --------------------------------------------------------------------------- certificates
+
+
+def certificate_check(
+    prep: PreparedScenario, result: RunResult, *, tol: float = SETTLE_TOL
+) -> dict[str, Any]:
+    """The certificates of the design next to what the run did.
+
+    Residual constants are estimated from the run (after ``T_E``) and fed to
+    :func:`ptirl.design.certify`; every estimate is named in ``estimates``.
+    """
+    res = prep.design
+    traj = result.trajectory
+    out: dict[str, Any] = {"deadline": float(res.T_p), "tolerance": tol}
+    if result.status != "ok" or len(traj.t) < 2:
+        out["note"] = f"run {result.status}: {result.reason}"
+        return out
+    t, w, x = traj.t, traj.weights, traj.x
+    w_end = w[-1]
+    settle = settling_time(t, w, tol)
+    out["critic"] = {
+        "settling_time": settle,
+        "T_W": float(res.T_W),
+        "T_E_plus_T_W": float(res.T_E + res.T_W),
+        "critic_time_bound": float(res.critic_time_bound),
+        "within_T_E_plus_T_W": settle is not None and settle <= res.T_E + res.T_W,
+    }
+    after = t >= res.T_E
+    stack = prep.stack
+    filled = np.asarray(stack.filled, dtype=bool)
+    om = np.asarray(stack.omega)[filled]
+    c = np.asarray(stack.target)[filled]
+    e_stack = float(np.max(np.abs(w[after] @ om.T + c[None, :])))
+    e_online = float(np.max(np.abs(traj.residual[after])))
+    ctrl = prep.controller
+    game = ctrl.game
+    pol = jax.jit(jax.vmap(ctrl.policy))(jnp.asarray(w[after]), jnp.asarray(x[after]))
+    _, a_hat, d_hat, _, _, jac, g, k = (np.asarray(v) for v in pol)
+    T_mat, S_mat = np.asarray(game.T), np.asarray(game.S)
+    ga, gd = float(game.gamma_a), float(game.gamma_d)
+    supply = ga**2 * np.einsum("ti,ij,tj->t", a_hat, T_mat, a_hat) + gd**2 * np.einsum(
+        "ti,ij,tj->t", d_hat, S_mat, d_hat
+    )
+    grad_v = np.einsum("tnk,tn->tk", jac, w[after])
+    phi = np.asarray(prep.basis(jnp.asarray(x)))
+    xn = np.linalg.norm(x, axis=1)
+    sel = xn > 1e-3 * max(float(np.max(xn)), 1e-300)
+    v_ratio = float(np.min((phi[sel] @ w_end) / xn[sel] ** 2)) if np.any(sel) else float("nan")
+    est = {
+        "eps_Hm": max(e_stack, e_online),
+        "eps_Hm_stack": e_stack,
+        "eps_Hm_online": e_online,
+        "Delta_H": float(np.max(supply)),
+        "p_V": float(np.max(np.linalg.norm(grad_v, axis=1))),
+        "g_bar": float(np.max(np.linalg.norm(g, ord=2, axis=(1, 2)))),
+        "k_bar": float(np.max(np.linalg.norm(k, ord=2, axis=(1, 2)))),
+        "phi_g": float(np.max(np.linalg.norm(jac, ord=2, axis=(1, 2)))),
+        "eps_g": 0.0,
+        "a_r": float(np.max(np.linalg.norm(traj.a[after] - a_hat, axis=1))),
+        "d_r": float(np.max(np.linalg.norm(traj.d[after] - d_hat, axis=1))),
+        "b1": 1.0,
+        "b2": 1.0,
+        "v_lower": v_ratio,
+    }
+    out["estimates"] = est
+    out["estimate_notes"] = {
+        "eps_Hm": "max |normalised residual| over the stack and the online windows after T_E",
+        "Delta_H": "max γa²âᵀTâ + γd²d̂ᵀSd̂ along the run after T_E (learned â, d̂)",
+        "p_V": "max ‖∇V̂(x)‖ along the run (stands in for c_∇V r_Ω)",
+        "g_bar, k_bar, phi_g": "max spectral norms along the run",
+        "eps_g": "basis gradient error: not measurable without V*; 0 (optimistic)",
+        "a_r, d_r": "max ‖a − â‖, ‖d − d̂‖ along the run after T_E",
+        "b1, b2": "Young splitting weights, free: 1",
+        "v_lower": "min V̂(x)/‖x‖² over the visited states with the final weights",
+    }
+    x_after = float(np.max(xn[t >= res.T_p]))
+    w_after = float(np.max(np.linalg.norm(w[t >= res.T_p] - w_end, axis=1)))
+    out["measured_after_T_p"] = {"max_state_norm": x_after, "max_weight_deviation": w_after}
+    if not v_ratio > 0.0:
+        out["note"] = "V̂ is not positive on the visited states: no r_x certificate"
+        return out
+    try:
+        u_bar = np.asarray(game.u_bar)
+        c_w, c_0 = mismatch_coefficients(
+            est["p_V"],
+            est["g_bar"],
+            est["k_bar"],
+            est["phi_g"],
+            est["eps_g"],
+            u_bar,
+            np.asarray(game.r),
+            T_mat,
+            S_mat,
+            ga,
+            gd,
+            est["a_r"],
+            est["d_r"],
+        )
+        cert = certify(
+            res,
+            ResidualConstants(
+                eps_Hm=est["eps_Hm"],
+                Delta_H=est["Delta_H"],
+                c_W=c_w,
+                c_0=c_0,
+                b1=1.0,
+                b2=1.0,
+                v_lower=v_ratio,
+            ),
+        )
+    except ValueError as exc:
+        out["note"] = f"certificate not computable: {exc}"
+        return out
+    out["certificate"] = cert.to_dict()
+    x0n = float(xn[0])
+    floor = math.sqrt(2.0 * res.parameters.l_vdot * res.T / v_ratio)
+    out["r_x"] = {
+        "certified": cert.r_x,
+        "floor_sqrt_2LT_over_v": floor,
+        "measured": x_after,
+        "x0_norm": x0n,
+        "verdict": _verdict(cert.r_x, x_after, x0n),
+    }
+    out["r_W"] = {
+        "certified": cert.r_W,
+        "measured": w_after,
+        "W_end_norm": float(np.linalg.norm(w_end)),
+        "verdict": _verdict(cert.r_W, w_after, float(np.linalg.norm(w_end))),
+    }
+    return out
+
+
+def _verdict(certified: float, measured: float, scale: float) -> str:
+    if measured > certified:
+        return "violated"
+    if certified >= scale:
+        return "vacuous"
+    return "holds"
+
+
+# --------------------------------------------------------------------------- the reproduction
+
+
+@dataclass
+class RunRecord:
+    """One online run of the reproduction."""
+
+    protocol: str
+    method: str
+    ic: str
+    x0: np.ndarray
+    result: RunResult
+    row: dict[str, Any]
+
+
+@dataclass
+class Reproduction:
+    """Everything :func:`reproduce` measured (see the module docstring)."""
+
+    quick: bool
+    headline: str
+    protocols: tuple[str, ...]
+    designs: dict[float, DesignResult]
+    records: list[RunRecord]
+    stacks: dict[str, dict[float, dict[str, Any]]]
+    weights: dict[str, dict[float, dict[str, Any]]]
+    claims: dict[str, list[dict[str, Any]]]
+    design_numbers: list[dict[str, Any]]
+    certificates: dict[float, dict[str, Any]]
+    variants: list[dict[str, Any]]
+    settings: dict[str, Any]
+    wall_time_s: float
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def rows(self, protocol: str | None = None) -> list[dict[str, Any]]:
+        """The run table (all protocols, or one)."""
+        return [r.row for r in self.records if protocol is None or r.protocol == protocol]
+
+    def record(
+        self, protocol: str, method: str, deadline: float, ic: str = "nominal"
+    ) -> RunRecord | None:
+        """The run of ``method`` at ``deadline`` from ``ic`` under ``protocol`` (or ``None``)."""
+        for r in self.records:
+            if (
+                r.protocol == protocol
+                and r.method == method
+                and r.ic == ic
+                and math.isclose(r.row["deadline"], deadline)
+            ):
+                return r
+        return None
+
+    def to_json(self) -> dict[str, Any]:
+        """The content of ``report.json``."""
+        return {
+            "quick": self.quick,
+            "wall_time_s": self.wall_time_s,
+            "timings_s": self.timings,
+            "headline_protocol": self.headline,
+            "protocols": {p: PROTOCOLS[p].description for p in self.protocols},
+            "settings": self.settings,
+            "claims": self.claims[self.headline],
+            "claims_by_protocol": self.claims,
+            "design_numbers": self.design_numbers,
+            "runs": self.rows(),
+            "all_runs_respect_u_bound": all(r.row["u_bound_respected"] for r in self.records),
+            "stacks": {p: {str(d): v for d, v in s.items()} for p, s in self.stacks.items()},
+            "critic": {p: {str(d): v for d, v in s.items()} for p, s in self.weights.items()},
+            "certificates": {str(d): v for d, v in self.certificates.items()},
+            "variants": self.variants,
+        }
+
+
+@contextlib.contextmanager
+def _compilation_cache(path: str | None = None) -> Iterator[str | None]:
+    """Reuse compiled loops within the reproduction: JAX's persistent compilation cache in
+    ``path`` (a new temporary directory when ``None``, removed at the end). A cache the user
+    has configured already is left alone (and yielded)."""
+    current = getattr(jax.config, "jax_compilation_cache_dir", None)
+    if current:
+        yield current
+        return
+    from jax.experimental.compilation_cache import compilation_cache as cc
+
+    keys = (
+        "jax_persistent_cache_min_compile_time_secs",
+        "jax_persistent_cache_min_entry_size_bytes",
+    )
+    old = {key: getattr(jax.config, key) for key in keys}
+    with contextlib.ExitStack() as stack:
+        if path is None:
+            path = stack.enter_context(tempfile.TemporaryDirectory(prefix="ptirl-jax-cache-"))
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+        try:
+            yield path
+        finally:
+            jax.config.update("jax_compilation_cache_dir", None)
+            for key, value in old.items():
+                jax.config.update(key, value)
+            cc.reset_cache()
+
+
+def _frozen(prep: PreparedScenario) -> PreparedScenario:
+    """The same preparation with the critic switched off (the policy stays at its start)."""
+    return dataclasses.replace(prep, controller=dataclasses.replace(prep.controller, critic=None))
+
+
+def _variant_row(
+    name: str, sc: Scenario, result: RunResult | None, source: str, reason: str | None = None
+) -> dict[str, Any]:
+    lrn, b = sc.learner, sc.basis
+    basis = f"polynomial degrees {b.degrees}" if b.family == "polynomial" else f"{b.n_rbf} RBFs"
+    data = (
+        f"bank: {lrn.bank_windows} windows in ‖x‖ ≤ {lrn.bank_radius:g}, off-policy "
+        f"{lrn.off_policy}"
+        if lrn.data == "bank"
+        else f"online recording ({lrn.recording}) while t ≤ T_E"
+    )
+    m = result.metrics if result is not None else {}
+    return {
+        "name": name,
+        "basis": basis,
+        "data": data,
+        "pi_rounds": lrn.policy_iterations if lrn.data == "bank" else 0,
+        "warm_start": (
+            f"{lrn.warm_start} ({lrn.warm_start_rounds} rounds)"
+            if lrn.warm_start != "none" and lrn.data == "bank"
+            else "none (W0 = 0)"
+        ),
+        "probing": f"{lrn.probe_amplitude:g}",
+        "status": "failed" if result is None else result.status,
+        "reason": reason if result is None else result.reason,
+        "state_norm_at_2.2": _finite(m.get("state_norm_at_deadline")),
+        "entry_time": _finite(m.get("entry_time")),
+        "max_abs_u": _finite(m.get("max_abs_u")),
+        "source": source,
+    }
+
+
+# Progress of a worker process goes through this queue (set by :func:`_init_worker`).
+_QUEUE: Any = None
+
+
+def _init_worker(queue: Any, cache: str | None) -> None:
+    global _QUEUE
+    _QUEUE = queue
+    if cache:
+        jax.config.update("jax_compilation_cache_dir", cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def _prefixed(say: Progress, prefix: str) -> Progress:
+    return lambda msg: say(prefix + msg)
+
+
+def _emitter(progress: Progress | None) -> Progress:
+    if _QUEUE is not None:
+        return lambda msg: _QUEUE.put(msg)
+    return progress or (lambda msg: None)
+
+
+def _deadline_task(
+    deadline: float, quick: bool, progress: Progress | None = None
+) -> dict[str, Any]:
+    """Everything of one deadline: both protocols, all methods and initial states, the
+    stack and weight facts, the certificates and the frozen-policy runs."""
+    say = _emitter(progress)
+    tag = f"T_p = {deadline:g}"
+    levels = QUICK_IC_LEVELS if quick else IC_LEVELS
+    protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
+    n_runs = len(levels) + (len(METHODS) - 1) + len(METHODS) * (len(protocols) - 1)
+    n_runs += len(protocols) if math.isclose(deadline, 2.2) and not quick else 0
+    out: dict[str, Any] = {
+        "records": [],
+        "stacks": {},
+        "weights": {},
+        "certificate": None,
+        "frozen": [],
+        "timings": {},
+        "design": None,
+    }
+    done = 0
+    for protocol in protocols:
+        sc = scenario_for(deadline, protocol, quick=quick)
+        say(f"{tag}, {protocol}: data protocol")
+        t0 = time.perf_counter()
+        prep = prepare_scenario(sc, progress=_prefixed(say, f"{tag}, {protocol}:   "))
+        out["timings"][f"prepare {protocol} {deadline:g}"] = time.perf_counter() - t0
+        if out["design"] is None:
+            out["design"] = prep.design
+        ics = initial_states(sc.simulation.x0, levels)
+        if protocol != HEADLINE_PROTOCOL:
+            ics = [ic for ic in ics if ic[0] == "nominal"]
+        nominal: RunRecord | None = None
+        for method in METHODS:
+            critic = method_critic(method, prep.design)
+            # the multi-IC test is PT-IRL's, as in the paper; the baselines start at nominal x0
+            method_ics = ics if method == "pt-irl" else [ic for ic in ics if ic[0] == "nominal"]
+            for label, x0 in method_ics:
+                result = run_prepared(prep, x0=x0, critic=critic)
+                row = run_row(
+                    result, protocol=protocol, method=method, ic=label, x0=x0, u_bar=sc.game.u_bar
+                )
+                rec = RunRecord(protocol, method, label, x0, result, row)
+                out["records"].append(rec)
+                if method == "pt-irl" and label == "nominal":
+                    nominal = rec
+                done += 1
+                say(
+                    f"{tag}, run {done}/{n_runs}: {protocol}, {METHODS[method]}, {label}: "
+                    f"‖x(T_p)‖ = {_num(row['state_norm_at_deadline'])}, entry "
+                    f"{_num(row['entry_time'])} s, max|u| {_num(row['max_abs_u'], '.6g')}"
+                    + ("" if result.status == "ok" else f" ({result.status})")
+                )
+        smin, cond = prep.stack_sigma
+        out["stacks"][protocol] = {
+            "sigma_min": _finite(smin),
+            "cond": _finite(cond),
+            "informativity_time": 0.0 if _finite(smin) else None,
+            "data_time": float(prep.data_time),
+            "windows": int(np.sum(np.asarray(prep.stack.filled))),
+            "growth": sigma_growth(
+                np.asarray(prep.stack.omega), np.asarray(prep.stack.filled)
+            ).tolist(),
+        }
+        if nominal is not None and len(nominal.result.trajectory.t):
+            tr = nominal.result.trajectory
+            out["weights"][protocol] = {
+                "path_fraction": weight_path_fraction(
+                    tr.t, tr.weights, nominal.result.weights_initial, sc.design.window
+                ),
+                "settling_time": settling_time(tr.t, tr.weights),
+                "w_initial": np.asarray(nominal.result.weights_initial).tolist(),
+                "w_final": np.asarray(tr.weights[-1]).tolist(),
+            }
+        if protocol == HEADLINE_PROTOCOL and nominal is not None:
+            out["certificate"] = certificate_check(prep, nominal.result)
+        if math.isclose(deadline, 2.2) and not quick:
+            # the policy at the start of the online run, frozen: what online learning adds
+            frozen = run_prepared(_frozen(prep))
+            done += 1
+            out["frozen"].append(
+                _variant_row(
+                    f"{protocol}: initial policy frozen (no online critic)",
+                    prep.scenario,
+                    frozen,
+                    "this run",
+                )
+            )
+            say(
+                f"{tag}, run {done}/{n_runs}: {protocol}, frozen policy: ‖x(T_p)‖ = "
+                f"{_num(frozen.metrics.get('state_norm_at_deadline'))}"
+            )
+    return out
+
+
+def _variant_task(name: str, quick: bool, progress: Progress | None = None) -> dict[str, Any]:
+    """One design variant of :data:`VARIANTS` at T_p = 2.2 (PT-IRL, nominal x0)."""
+    say = _emitter(progress)
+    sc = _variant_scenario(VARIANTS[name], quick=quick)
+    say(f"variant: {name}")
+    try:
+        result = run_prepared(prepare_scenario(sc, progress=_prefixed(say, f"variant {name}:   ")))
+    except (ValueError, RuntimeError) as exc:
+        say(f"variant {name}: failed: {exc}")
+        return _variant_row(name, sc, None, "this run (--variants)", " ".join(str(exc).split()))
+    row = _variant_row(name, sc, result, "this run (--variants)")
+    say(
+        f"variant {name}: ‖x(2.2)‖ = {_num(row['state_norm_at_2.2'])}, entry "
+        f"{_num(row['entry_time'])} s, max|u| {_num(row['max_abs_u'], '.6g')}"
+        + ("" if row["status"] == "ok" else f" ({row['status']}: {row['reason']})")
+    )
+    return row
+
+
+def _run_tasks(
+    tasks: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]],
+    *,
+    jobs: int,
+    cache: str | None,
+    say: Progress,
+) -> list[Any]:
+    """Run ``fn(*args)`` for each task, in ``jobs`` worker processes (spawned) or inline."""
+    if jobs <= 1 or len(tasks) <= 1:
+        return [fn(*args, say) for fn, args in tasks]
+    import multiprocessing as mp
+    import queue as queue_mod
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    with ProcessPoolExecutor(
+        max_workers=min(jobs, len(tasks)),
+        mp_context=ctx,
+        initializer=_init_worker,
+        initargs=(q, cache),
+    ) as pool:
+        futures = [pool.submit(fn, *args) for fn, args in tasks]
+        while not all(f.done() for f in futures):
+            with contextlib.suppress(queue_mod.Empty):
+                say(q.get(timeout=0.2))
+        while True:
+            try:
+                say(q.get_nowait())
+            except queue_mod.Empty:
+                break
+        return [f.result() for f in futures]
+
+
+def default_jobs() -> int:
+    """Worker processes of a reproduction: one per deadline, at most the CPU count."""
+    return max(1, min(len(DEADLINES), os.cpu_count() or 1))
+
+
+def reproduce(
+    *,
+    quick: bool = False,
+    variants: bool = False,
+    jobs: int | None = None,
+    progress: Progress | None = None,
+) -> Reproduction:
+    """Run the paper's experiment and evaluate its claims (module docstring).
+
+    ``quick``: coarser settings for smoke tests (:data:`QUICK_LEARNER`,
+    :data:`QUICK_SIMULATION`, two initial states). ``variants``: also run the design variants
+    of :data:`VARIANTS` at ``T_p = 2.2`` (a few minutes more). ``jobs``: worker processes
+    (default :func:`default_jobs`; 1 runs everything in this process); the deadlines are
+    independent, so two workers halve the wall time on two free cores. ``progress``
+    receives one line per step.
+    """
+    import resource
+
+    def children_cpu() -> float:
+        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return float(ru.ru_utime + ru.ru_stime)
+
+    t_start = time.perf_counter()
+    cpu_start = time.process_time()
+    children_start = children_cpu()
+    load_start = os.getloadavg()[0]
+    user = progress or (lambda msg: None)
+
+    def say(msg: str) -> None:
+        user(f"[{time.perf_counter() - t_start:6.1f} s] {msg}")
+
+    jobs = default_jobs() if jobs is None else max(1, int(jobs))
+    levels = QUICK_IC_LEVELS if quick else IC_LEVELS
+    protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
+    tasks: list[tuple[Callable[..., Any], tuple[Any, ...]]] = [
+        (_deadline_task, (d, quick)) for d in DEADLINES
+    ]
+    if variants:
+        tasks += [(_variant_task, (name, quick)) for name in VARIANTS]
+    say(
+        f"{len(DEADLINES)} deadlines × {len(protocols)} protocols × {len(METHODS)} methods, "
+        f"{len(levels)} initial states"
+        + (f", {len(VARIANTS)} variants" if variants else "")
+        + f"; {jobs} worker process{'es' if jobs > 1 else ''}"
+    )
+    with _compilation_cache() as cache:
+        results = _run_tasks(tasks, jobs=jobs, cache=cache, say=say)
+    per_deadline = dict(zip(DEADLINES, results[: len(DEADLINES)], strict=True))
+    variant_results = results[len(DEADLINES) :]
+
+    order = {p: i for i, p in enumerate(protocols)}
+    m_order = {m: i for i, m in enumerate(METHODS)}
+    records = sorted(
+        (rec for d in DEADLINES for rec in per_deadline[d]["records"]),
+        key=lambda r: (order[r.protocol], m_order[r.method], r.row["deadline"], r.row["x0_norm"]),
+    )
+    designs = {d: per_deadline[d]["design"] for d in DEADLINES}
+    stacks = {p: {d: per_deadline[d]["stacks"][p] for d in DEADLINES} for p in protocols}
+    weights = {
+        p: {d: per_deadline[d]["weights"][p] for d in DEADLINES if p in per_deadline[d]["weights"]}
+        for p in protocols
+    }
+    certificates = {d: per_deadline[d]["certificate"] for d in DEADLINES}
+    certificates = {d: c for d, c in certificates.items() if c is not None}
+    timings: dict[str, float] = {}
+    for d in DEADLINES:
+        timings.update(per_deadline[d]["timings"])
+
+    variant_rows = [row for d in DEADLINES for row in per_deadline[d]["frozen"]]
+    for protocol in protocols:
+        rec = next(
+            (
+                r
+                for r in records
+                if r.protocol == protocol
+                and r.method == "pt-irl"
+                and r.ic == "nominal"
+                and math.isclose(r.row["deadline"], 2.2)
+            ),
+            None,
+        )
+        if rec is not None:
+            head = " (headline)" if protocol == HEADLINE_PROTOCOL else ""
+            variant_rows.append(
+                _variant_row(
+                    f"{protocol}: PT-IRL online{head}", rec.result.scenario, rec.result, "this run"
+                )
+            )
+    variant_rows += variant_results
+    variant_rows += [
+        dict(v, source=SEPARATE_SOURCE, status="ok", reason=None) for v in SEPARATE_VARIANTS
+    ]
+
+    base = scenario_for(2.2, HEADLINE_PROTOCOL, quick=quick)
+    p = base.design
+    claims = {
+        protocol: evaluate_claims(
+            [r.row for r in records if r.protocol == protocol],
+            stacks=stacks.get(protocol, {}),
+            weights=weights.get(protocol, {}),
+            T_E=p.informativity_time,
+            sigma_req=p.sigma_req,
+            window=p.window,
+            r_x=base.simulation.r_x,
+            u_bar=float(min(base.game.u_bar)),
+            multi_ic=protocol == HEADLINE_PROTOCOL,
+        )
+        for protocol in protocols
+    }
+    settings = {
+        "deadlines": list(DEADLINES),
+        "ic_levels": list(levels),
+        "ic_rule": "nominal direction scaled to each level; the 1.94 level is the nominal x0 "
+        f"itself (‖x0‖ = {np.linalg.norm(base.simulation.x0):.4f})",
+        "fixed_time_gain": FIXED_TIME_GAIN,
+        "gradient_gain": GRADIENT_GAIN,
+        "settle_tolerance": SETTLE_TOL,
+        "horizon": base.simulation.horizon,
+        "dt": base.simulation.dt,
+        "r_x": base.simulation.r_x,
+        "u_bar": list(base.game.u_bar),
+        "bank_windows": base.learner.bank_windows,
+        "variants_run": variants,
+        "jobs": jobs,
+    }
+    timings["cpu_main_process"] = time.process_time() - cpu_start
+    timings["cpu_workers"] = children_cpu() - children_start
+    timings["cpu_total"] = timings["cpu_main_process"] + timings["cpu_workers"]
+    timings["load_average_start"] = load_start
+    timings["load_average_end"] = os.getloadavg()[0]
+    return Reproduction(
+        quick=quick,
+        headline=HEADLINE_PROTOCOL,
+        protocols=protocols,
+        designs=designs,
+        records=records,
+        stacks=stacks,
+        weights=weights,
+        claims=claims,
+        design_numbers=design_entries(designs),
+        certificates=certificates,
+        variants=variant_rows,
+        settings=settings,
+        wall_time_s=time.perf_counter() - t_start,
+        timings=timings,
+    )
+
+
+def _variant_scenario(update: Mapping[str, Mapping[str, Any]], *, quick: bool) -> Scenario:
+    base = scenario_for(2.2, "offline-pi", quick=quick)
+    data = base.model_dump()
+    for section, values in update.items():
+        data[section].update(values)
+    data["name"] = f"{base.name}-variant"
+    return Scenario.model_validate(data)
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _weight_groups(labels: Sequence[str]) -> list[tuple[str, list[int]]]:
+    """Split the basis like the paper's Fig. 1: quadratic vs higher-order terms; a purely
+    quadratic basis is split into squares and cross terms instead."""
+
+    def degree(label: str) -> int:
+        total = 0
+        for factor in label.split("*"):
+            base, _, power = factor.partition("^")
+            if not base.startswith("x"):
+                return -1
+            total += int(power) if power.isdigit() else 1
+        return total
+
+    degs = [degree(lab) for lab in labels]
+    quad = [i for i, d in enumerate(degs) if d == 2]
+    other = [i for i, d in enumerate(degs) if d != 2]
+    if other and quad:
+        return [("quadratic weights", quad), ("higher-order weights", other)]
+    squares = [i for i in quad if "*" not in labels[i]]
+    cross = [i for i in quad if "*" in labels[i]]
+    if squares and cross:
+        return [
+            ("quadratic weights (squares)", squares),
+            ("quadratic weights (cross terms)", cross),
+        ]
+    return [("critic weights", list(range(len(labels))))]
+
+
+def make_figures(repro: Reproduction) -> dict[str, Any]:
+    """Every figure of the paper from the runs: stem -> matplotlib Figure."""
+    from ptirl import plotting
+
+    head = repro.headline
+    settings = repro.settings
+    r_x, u_bar = float(settings["r_x"]), settings["u_bar"]
+    figs: dict[str, Any] = {}
+
+    def nominal(protocol: str, method: str, d: float) -> RunRecord | None:
+        rec = repro.record(protocol, method, d)
+        return rec if rec is not None and len(rec.result.trajectory.t) > 1 else None
+
+    pt = {d: nominal(head, "pt-irl", d) for d in DEADLINES}
+    avail = {d: r for d, r in pt.items() if r is not None}
+    if avail:
+        any_rec = next(iter(avail.values()))
+        labels = any_rec.result.basis_labels
+        panels_w = []
+        for d, rec in avail.items():
+            res = repro.designs[d]
+            marks = [
+                (float(res.T), f"T = {res.T:g} s"),
+                (float(res.T_W), f"$T_W$ = {res.T_W:.3g} s"),
+            ]
+            panels_w.append((f"$T_p$ = {d:g} s", rec.result.trajectory, marks))
+        figs["critic_weights"] = plotting.plot_weight_groups(
+            panels_w, labels, _weight_groups(labels)
+        )
+        panels = [
+            (f"PT-IRL, $T_p$ = {d:g} s", rec.result.trajectory, d) for d, rec in avail.items()
+        ]
+        figs["states"] = plotting.plot_states_deadlines(panels, r_x=r_x)
+        figs["controls"] = plotting.plot_controls_deadlines(panels, u_bar)
+        figs["attack_disturbance"] = plotting.plot_exogenous(
+            any_rec.result.trajectory, list(DEADLINES)
+        )
+    ic_panels = []
+    for d in DEADLINES:
+        curves = [
+            (f"‖x0‖ = {r.row['x0_norm']:.2f}", r.result.trajectory)
+            for r in sorted(
+                (
+                    r
+                    for r in repro.records
+                    if r.protocol == head
+                    and r.method == "pt-irl"
+                    and math.isclose(r.row["deadline"], d)
+                    and len(r.result.trajectory.t) > 1
+                ),
+                key=lambda r: r.row["x0_norm"],
+            )
+        ]
+        if curves:
+            ic_panels.append((f"PT-IRL, $T_p$ = {d:g} s", d, curves))
+    if ic_panels:
+        figs["multi_ic_norms"] = plotting.plot_norm_comparison(ic_panels, r_x=r_x)
+    for protocol in repro.protocols:
+        cmp_panels = []
+        for d in DEADLINES:
+            found = {m: nominal(protocol, m, d) for m in METHODS}
+            curves = [(METHODS[m], r.result.trajectory) for m, r in found.items() if r is not None]
+            if curves:
+                cmp_panels.append((f"{protocol}, $T_p$ = {d:g} s", d, curves))
+        if cmp_panels:
+            suffix = "" if protocol == head else f"_{protocol}"
+            figs[f"methods_norms{suffix}"] = plotting.plot_norm_comparison(cmp_panels, r_x=r_x)
+            figs[f"methods_controls{suffix}"] = plotting.plot_control_comparison(cmp_panels, u_bar)
+    curves_s = [
+        (f"{p}, $T_p$ = {d:g} s", np.asarray(v["growth"]))
+        for p, per in repro.stacks.items()
+        for d, v in per.items()
+    ]
+    if curves_s:
+        sreq = float(repro.designs[DEADLINES[0]].sigma_req) if repro.designs else 3e-2
+        figs["sigma_min"] = plotting.plot_sigma_growth(
+            curves_s,
+            sreq,
+            note="data bank collected before t = 0: σ_min of the stack as its windows are added",
+        )
+    return figs
+
+
+def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    def cell(v: Any) -> str:
+        if isinstance(v, bool):
+            return "**pass**" if v else "FAIL"
+        if v is None:
+            return "—"
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        return str(v).replace("|", "\\|").replace("\n", " ")
+
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def report_markdown(repro: Reproduction, report: Mapping[str, Any] | None = None) -> str:
+    """``report.md``: the claims, design numbers, runs, certificates and variants."""
+    rep = report if report is not None else repro.to_json()
+    head = repro.headline
+    out: list[str] = []
+    add = out.append
+    add("# Reproduction of the paper's experiment (§VI)\n")
+    add(
+        f"Produced by `ptirl reproduce{' --quick' if repro.quick else ''}"
+        f"{' --variants' if repro.settings.get('variants_run') else ''}`; wall time "
+        f"{rep.get('wall_time_s', repro.wall_time_s):.1f} s (runs "
+        f"{repro.wall_time_s:.1f} s) with {repro.settings.get('jobs', 1)} worker "
+        f"process(es); CPU time {repro.timings.get('cpu_total', float('nan')):.0f} s; load "
+        f"average {repro.timings.get('load_average_start', float('nan')):.1f} at the start, "
+        f"on {os.cpu_count()} CPUs."
+        + (
+            " **Quick mode: coarser settings (fewer bank windows and rounds, dt = 2 ms, 10 s, two "
+            "initial states); the numbers are a smoke test, not the reproduction.**"
+            if repro.quick
+            else ""
+        )
+        + "\n"
+    )
+    add(
+        f"Headline protocol: **{head}** — {PROTOCOLS[head].description}. Chosen before "
+        "measuring: claims 2, 7 and 8 are about what the critic law does while it learns; under "
+        "`offline-pi` the offline policy iteration has already converged on the same stack, so "
+        "every law starts at the fixed point and the law barely matters online. Both protocols "
+        "are reported below.\n"
+    )
+    claims = repro.claims[head]
+    n_pass = sum(c["pass"] for c in claims)
+    add(f"## Claims (SPEC §2), headline protocol `{head}`: {n_pass} of {len(claims)} pass\n")
+    add(
+        _md_table(
+            ["id", "claim and pass criterion", "paper", "measured", "result"],
+            [(c["id"], c["claim"], c["paper"], c["measured"], c["pass"]) for c in claims],
+        )
+        + "\n"
+    )
+    for protocol in repro.protocols:
+        if protocol == head:
+            continue
+        other = repro.claims[protocol]
+        add(
+            f"### The same claims under `{protocol}` ({sum(c['pass'] for c in other)} of "
+            f"{len(other)} pass; claims 5 and 6 need the multi-IC runs, done under "
+            f"`{head}` only)\n"
+        )
+        add(
+            _md_table(
+                ["id", "measured", "result"], [(c["id"], c["measured"], c["pass"]) for c in other]
+            )
+            + "\n"
+        )
+    dn = repro.design_numbers
+    add(f"## Design numbers ({sum(e['pass'] for e in dn)} of {len(dn)} match)\n")
+    add(
+        _md_table(
+            ["id", "quantity and criterion", "paper", "measured", "result"],
+            [(e["id"], e["claim"], e["paper"], e["measured"], e["pass"]) for e in dn],
+        )
+        + "\n"
+    )
+    add("## Protocols side by side (nominal x0)\n")
+    add(
+        "`weight change` is ‖W(end) − W(0)‖/‖W(0)‖ over the online run: how much the critic "
+        "law moved the weights.\n"
+    )
+    cmp_rows = []
+    for d in DEADLINES:
+        for protocol in repro.protocols:
+            for m in METHODS:
+                rec = repro.record(protocol, m, d)
+                if rec is None:
+                    continue
+                r = rec.row
+                cmp_rows.append(
+                    (
+                        f"{d:g}",
+                        protocol,
+                        METHODS[m],
+                        r["state_norm_at_deadline"],
+                        r["entry_time"],
+                        _num(r["max_abs_u"], ".6g"),
+                        r["weight_change"],
+                        r["status"],
+                    )
+                )
+    add(
+        _md_table(
+            [
+                "T_p [s]",
+                "protocol",
+                "method",
+                "‖x(T_p)‖",
+                "entry [s]",
+                "max|u|",
+                "weight change",
+                "status",
+            ],
+            cmp_rows,
+        )
+        + "\n"
+    )
+    add("## Certificates next to what happened (headline protocol, PT-IRL, nominal x0)\n")
+    for d, cert in sorted(repro.certificates.items()):
+        add(f"### T_p = {d:g} s\n")
+        if "critic" in cert:
+            c = cert["critic"]
+            add(
+                f"- Critic settling time (first t after which ‖W(t) − W(end)‖ ≤ "
+                f"{cert['tolerance']:g}·‖W(end)‖): {_num(c['settling_time'], '.4g')} s; "
+                f"T_W = {c['T_W']:.4g} s, T_E + T_W = {c['T_E_plus_T_W']:.4g} s "
+                f"({'within' if c['within_T_E_plus_T_W'] else '**not** within'} T_E + T_W). "
+                "The online term keeps the weights moving with the state, so the tolerance is "
+                "met only once the state has settled."
+            )
+        if "estimates" in cert:
+            est = cert["estimates"]
+            add(
+                "- Residual constants estimated from the run (after T_E): "
+                + ", ".join(f"{k} = {v:.3g}" for k, v in est.items())
+                + "."
+            )
+            add(
+                "  Estimates: "
+                + "; ".join(f"{k}: {v}" for k, v in cert["estimate_notes"].items())
+                + "."
+            )
+        if "certificate" in cert:
+            cc = cert["certificate"]
+            add(
+                f"- Fed to `ptirl.design.certify`: V̄_c = {cc['Vbar_c']:.3g}, W̄_c = "
+                f"{cc['Wbar_c']:.3g}, J̄ = {cc['Jbar']:.3g}, r_x = {cc['r_x']:.3g}, "
+                f"r_W = {cc['r_W']:.3g}."
+            )
+            rx, rw = cert["r_x"], cert["r_W"]
+            add(
+                f"- State after T_p: max ‖x(t)‖ = {rx['measured']:.3g} vs certified r_x = "
+                f"{rx['certified']:.3g} (‖x0‖ = {rx['x0_norm']:.3g}; the term "
+                f"√(2 L_V̇ T / v) = {rx['floor_sqrt_2LT_over_v']:.3g} alone bounds r_x from "
+                f"below): **{rx['verdict']}**."
+            )
+            add(
+                f"- Weights after T_p: max ‖W(t) − W(end)‖ = {rw['measured']:.3g} (W̃ ≈ W(t) − "
+                f"W(end)) vs certified r_W = {rw['certified']:.3g} (‖W(end)‖ = "
+                f"{rw['W_end_norm']:.3g}): **{rw['verdict']}**."
+            )
+        if "note" in cert:
+            add(f"- {cert['note']}")
+        add("")
+    add(
+        "A certificate is *vacuous* when its radius is at least the scale it should shrink (r_x ≥ "
+        "‖x0‖, r_W ≥ ‖W(end)‖) and *violated* when the run leaves it.\n"
+    )
+    add("## Run table\n")
+    add(
+        f"Initial states: {repro.settings['ic_rule']}. The multi-IC runs are PT-IRL's (the "
+        "paper's multi-IC test); the baselines start from the nominal x0.\n"
+    )
+    add(
+        _md_table(
+            [
+                "protocol",
+                "method",
+                "T_p [s]",
+                "IC",
+                "‖x0‖",
+                "‖x(T_p)‖",
+                "entry [s]",
+                "max|u|",
+                "|u|<ū",
+                "status",
+            ],
+            [
+                (
+                    r["protocol"],
+                    METHODS[r["method"]],
+                    f"{r['deadline']:g}",
+                    r["ic"],
+                    r["x0_norm"],
+                    r["state_norm_at_deadline"],
+                    r["entry_time"],
+                    _num(r["max_abs_u"], ".6g"),
+                    "yes" if r["u_bound_respected"] else "NO",
+                    r["status"],
+                )
+                for r in repro.rows()
+            ],
+        )
+        + "\n"
+    )
+    add("## Design variants tried (T_p = 2.2 s, PT-IRL, nominal x0)\n")
+    if not repro.settings.get("variants_run"):
+        add("Run `ptirl reproduce --variants` to run the full list; shown: the runs above.\n")
+    add(
+        _md_table(
+            [
+                "variant",
+                "basis",
+                "data",
+                "PI rounds",
+                "warm start",
+                "probing",
+                "‖x(2.2)‖",
+                "entry [s]",
+                "max|u|",
+                "status",
+                "source",
+            ],
+            [
+                (
+                    v["name"],
+                    v["basis"],
+                    v["data"],
+                    v["pi_rounds"],
+                    v["warm_start"],
+                    v["probing"],
+                    v["state_norm_at_2.2"],
+                    v["entry_time"],
+                    _num(v["max_abs_u"], ".6g"),
+                    v["status"] + (f" ({v['reason']})" if v.get("reason") else ""),
+                    v["source"],
+                )
+                for v in repro.variants
+            ],
+        )
+        + "\n"
+    )
+    notes = _failure_notes(repro)
+    if notes:
+        add("## What failed and why\n")
+        add("\n".join(f"- {n}" for n in notes) + "\n")
+    add("## Baselines\n")
+    add(
+        f"Fixed-time IRL: the two-power law with the fixed gain {FIXED_TIME_GAIN:g}; conventional "
+        f"ADP-IRL: the normalised-gradient law with the gain {GRADIENT_GAIN:g}. Same data bank, "
+        "stack, initial weights, signals, bound and horizon as PT-IRL (one preparation per "
+        "deadline and protocol). See docs/baselines.md.\n"
+    )
+    if rep.get("figures"):
+        add("## Figures\n")
+        add(", ".join(f"`{f}`" for f in rep["figures"]) + "\n")
+    return "\n".join(out)
+
+
+def _failure_notes(repro: Reproduction) -> list[str]:
+    """Short explanations of the failing headline claims, with the measured numbers."""
+    failing = {c["id"] for c in repro.claims[repro.headline] if not c["pass"]}
+    lam = {d: float(r.lambda_x) for d, r in repro.designs.items()}
+    frozen = {
+        v["name"].split(":")[0]: v.get("state_norm_at_2.2")
+        for v in repro.variants
+        if "frozen" in v["name"] and v["source"] == "this run"
+    }
+    notes = []
+    if 2 in failing:
+        notes.append(
+            "Claim 2: the weights of the two deadlines differ because the running cost does: "
+            "λx = "
+            + ", ".join(f"{v:.4g} at T_p = {d:g} s" for d, v in sorted(lam.items()))
+            + ", so V* and its best quadratic fit differ. The paper's 'essentially identical' "
+            "weights are not what its own deadline-dependent cost implies."
+        )
+    rec = repro.record(repro.headline, "pt-irl", 2.2)
+    attack = ""
+    if rec is not None and len(rec.result.trajectory.t) > 1:
+        tr = rec.result.trajectory
+        a_norm = np.linalg.norm(tr.a, axis=1)
+        a_late = a_norm[tr.t >= 1.7]
+        attack = (
+            f" (max ‖a(t)‖ = {float(np.max(a_norm)):.3g} N·m, still up to "
+            f"{float(np.max(a_late[tr.t[tr.t >= 1.7] <= 2.2])):.3g} N·m in [1.7, 2.2] s; it "
+            "decays only as e^{-0.26t})"
+        )
+    if failing & {3, 6}:
+        notes.append(
+            "Claims 3 and 6: the learned closed loop is stable and respects |u| < ū, but the "
+            "state under the attack is still far from r_x = 0.04 at 2.2 s. The attack"
+            + attack
+            + " is rejected by a feedback whose stiffness the quadratic critic sets. Near the "
+            "origin V̂ is quadratic and the "
+            "policy nearly linear, while the λx κ1 ‖x‖ penalty makes V* grow like a fractional "
+            "power of ‖x‖ (SPEC §3). The policy at the start of the online run, frozen, gives "
+            + ", ".join(f"{k}: ‖x(2.2)‖ = {_num(v)}" for k, v in frozen.items())
+            + "."
+            + (
+                " Online learning from the warm start makes it worse, not better."
+                if frozen.get(repro.headline) is not None
+                and rec is not None
+                and rec.row["state_norm_at_deadline"] is not None
+                and rec.row["state_norm_at_deadline"] > frozen[repro.headline]
+                else ""
+            )
+        )
+    if failing & {7, 8}:
+        notes.append(
+            "Claims 7 and 8: the three laws give almost the same closed loop. The stack is "
+            "informative from t = 0, every gain is large (α h ≥ 1 per step), and the implicit "
+            "step takes each law to the minimiser of its loss within a few steps. PT-IRL and "
+            "fixed-time IRL share the same loss, so they reach the same weights; the gradient "
+            "law's least-squares minimiser is close to it. Only the deadline-derived gain "
+            "distinguishes PT-IRL, and once learning is faster than the plant it no longer "
+            "matters. The paper's order-of-magnitude gap would need baselines that learn "
+            "slower than T_p, or a different cost (see docs/baselines.md)."
+        )
+    if 5 in failing:
+        notes.append("Claim 5: at least one initial condition does not enter r_x before 10 s.")
+    if 4 in failing:
+        notes.append("Claim 4: the peak |u| at T_p = 2.2 s is not within 10 % of ū.")
+    if 1 in failing:
+        notes.append("Claim 1: a replay stack is below σ_req.")
+    return notes
+
+
+def write_reproduction(repro: Reproduction, out: Path, *, force: bool = False) -> dict[str, Any]:
+    """Write the figures (PNG and PDF), ``report.json`` and ``report.md`` into ``out``.
+
+    Returns the report (``report.json``'s content). Raises ``ValueError`` if ``out`` exists
+    and ``force`` is false.
+    """
+    from ptirl import plotting
+    from ptirl.results import write_json, write_results
+
+    t0 = time.perf_counter()
+    report = repro.to_json()
+
+    def writer(tmp: Path) -> None:
+        names: list[str] = []
+        for stem, fig in make_figures(repro).items():
+            names += plotting.save_figure(fig, tmp, stem)
+        report["figures"] = names
+        report["timings_s"]["write"] = time.perf_counter() - t0
+        report["wall_time_s"] = repro.wall_time_s + report["timings_s"]["write"]
+        write_json(tmp / "report.json", _clean(report))
+        (tmp / "report.md").write_text(report_markdown(repro, report), encoding="utf-8")
+
+    write_results(Path(out), force=force, writer=writer)
+    return report
+
+
+def _clean(value: Any) -> Any:
+    """JSON-ready: NaN and ±inf become ``None``; NumPy scalars and arrays become Python."""
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _clean(value.tolist())
+    if isinstance(value, np.generic):
+        return _clean(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

@@ -1,0 +1,323 @@
+"""``ptirl reproduce``: claim evaluation on synthetic run tables, helpers, and one quick run."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ptirl.cli import main
+from ptirl.design import DesignParameters, design
+from ptirl.experiments.reproduce import (
+    DEADLINES,
+    IC_LEVELS,
+    METHODS,
+    claim_1,
+    claim_2,
+    claim_3,
+    claim_4,
+    claim_5,
+    claim_6,
+    claim_7,
+    claim_8,
+    design_entries,
+    evaluate_claims,
+    initial_states,
+    settling_time,
+    sigma_growth,
+    weight_path_fraction,
+)
+from ptirl.experiments.scenario import PAPER_X0
+
+ENTRY_KEYS = {"id", "claim", "paper", "measured", "pass"}
+FIGURES = (
+    "critic_weights",
+    "states",
+    "controls",
+    "attack_disturbance",
+    "multi_ic_norms",
+    "methods_norms",
+    "methods_controls",
+    "sigma_min",
+)
+
+
+# --------------------------------------------------------------------------- synthetic tables
+
+
+def _row(
+    method: str,
+    deadline: float,
+    ic: str,
+    x0_norm: float,
+    norm: float | None,
+    entry: float | None,
+    peak: float,
+    *,
+    status: str = "ok",
+    respected: bool = True,
+) -> dict[str, Any]:
+    return {
+        "protocol": "test",
+        "method": method,
+        "deadline": deadline,
+        "ic": ic,
+        "x0_norm": x0_norm,
+        "status": status,
+        "reason": None,
+        "state_norm_at_deadline": norm,
+        "entry_time": entry,
+        "max_abs_u": peak,
+        "u_bound_respected": respected,
+        "final_state_norm": 1e-3,
+        "time_near_bound": 0.3,
+        "weight_change": 0.1,
+    }
+
+
+def _ics(
+    method: str, deadline: float, entries: list[float], norms: list[float]
+) -> list[dict[str, Any]]:
+    labels = ["|x0|=0.55", "|x0|=1.02", "|x0|=1.48", "nominal", "|x0|=2.40"]
+    return [
+        _row(method, deadline, lab, lev, n, e, 7.0)
+        for lab, lev, e, n in zip(labels, IC_LEVELS, entries, norms, strict=True)
+    ]
+
+
+def _paper_like() -> list[dict[str, Any]]:
+    """A run table that behaves the way the paper reports (every claim should pass)."""
+    rows = _ics("pt-irl", 2.2, [1.2, 1.5, 1.8, 2.1, 2.6], [0.001, 0.003, 0.006, 0.01, 0.05])
+    rows += _ics("pt-irl", 10.0, [3.0, 3.5, 4.0, 4.5, 5.0], [1e-4] * 5)
+    for r in rows:  # PT-IRL at 2.2 s peaks near ū
+        if r["deadline"] == 2.2 and r["ic"] == "nominal":
+            r["max_abs_u"] = 7.95
+    for m in ("fixed-time-irl", "adp-irl"):
+        rows.append(_row(m, 2.2, "nominal", 1.94, 0.1, 6.0, 6.2))
+        rows.append(_row(m, 10.0, "nominal", 1.94, 0.002, 7.0, 5.0))
+    return rows
+
+
+def _modify(rows: list[dict[str, Any]], method: str, deadline: float, ic: str, **kw: Any) -> None:
+    for r in rows:
+        if r["method"] == method and math.isclose(r["deadline"], deadline) and r["ic"] == ic:
+            r.update(kw)
+
+
+def test_paper_like_table_passes_claims_3_to_8() -> None:
+    rows = _paper_like()
+    for fn in (claim_3, claim_4, claim_5, claim_6, claim_7, claim_8):
+        entry = fn(rows)
+        assert entry["pass"], (fn.__name__, entry["measured"])
+        assert set(entry) >= ENTRY_KEYS
+        assert "Pass if" in entry["claim"]
+
+
+def test_claim_3_fails_above_r_x_and_when_not_faster() -> None:
+    rows = _paper_like()
+    _modify(rows, "pt-irl", 2.2, "nominal", state_norm_at_deadline=0.354)
+    assert not claim_3(rows)["pass"]
+    rows = _paper_like()
+    _modify(rows, "pt-irl", 2.2, "nominal", entry_time=9.0)  # slower than at 10 s
+    assert not claim_3(rows)["pass"]
+
+
+def test_claim_4_needs_the_peak_near_the_bound_and_the_bound_everywhere() -> None:
+    rows = _paper_like()
+    _modify(rows, "pt-irl", 2.2, "nominal", max_abs_u=6.0)
+    assert not claim_4(rows)["pass"]
+    rows = _paper_like()
+    _modify(rows, "adp-irl", 10.0, "nominal", u_bound_respected=False)
+    assert not claim_4(rows)["pass"]
+
+
+def test_claim_5_fails_when_one_ic_never_enters() -> None:
+    rows = _paper_like()
+    _modify(rows, "pt-irl", 10.0, "|x0|=2.40", entry_time=None)
+    assert not claim_5(rows)["pass"]
+    rows = _paper_like()
+    _modify(rows, "pt-irl", 10.0, "|x0|=0.55", entry_time=10.5)
+    assert not claim_5(rows)["pass"]
+
+
+def test_claim_6_fails_when_a_close_ic_is_late() -> None:
+    rows = _paper_like()
+    _modify(rows, "pt-irl", 2.2, "|x0|=1.02", entry_time=4.73)
+    assert not claim_6(rows)["pass"]
+    rows = _paper_like()
+    _modify(rows, "pt-irl", 2.2, "|x0|=2.40", entry_time=3.5)  # > 1.5 T_p
+    assert not claim_6(rows)["pass"]
+
+
+def test_claim_7_needs_a_fivefold_gap_and_small_norms_at_10() -> None:
+    rows = _paper_like()
+    _modify(rows, "adp-irl", 2.2, "nominal", state_norm_at_deadline=0.04)  # only 4x
+    entry = claim_7(rows)
+    assert not entry["pass"]
+    assert entry["values"]["ratios"]["adp-irl"] == pytest.approx(4.0)
+    rows = _paper_like()
+    _modify(rows, "fixed-time-irl", 10.0, "nominal", state_norm_at_deadline=0.05)
+    assert not claim_7(rows)["pass"]
+    rows = [r for r in _paper_like() if r["method"] != "adp-irl"]  # a missing baseline
+    assert not claim_7(rows)["pass"]
+
+
+def test_claim_8_needs_baseline_peaks_near_6() -> None:
+    rows = _paper_like()
+    _modify(rows, "fixed-time-irl", 2.2, "nominal", max_abs_u=7.99)
+    assert not claim_8(rows)["pass"]
+
+
+def test_claims_1_and_2() -> None:
+    good = {2.2: {"sigma_min": 0.12, "cond": 30.0, "informativity_time": 0.13, "data_time": 0.3}}
+    assert claim_1(good, T_E=0.3, sigma_req=0.03)["pass"]
+    late = {2.2: dict(good[2.2], informativity_time=0.5)}
+    assert not claim_1(late, T_E=0.3, sigma_req=0.03)["pass"]
+    poor = {2.2: dict(good[2.2], sigma_min=0.01)}
+    assert not claim_1(poor, T_E=0.3, sigma_req=0.03)["pass"]
+    w = np.arange(1.0, 11.0)
+    same = {
+        2.2: {"path_fraction": 0.9, "w_final": w},
+        10.0: {"path_fraction": 0.8, "w_final": w * 1.01},
+    }
+    assert claim_2(same)["pass"]
+    slow = {2.2: dict(same[2.2], path_fraction=0.3), 10.0: same[10.0]}
+    assert not claim_2(slow)["pass"]
+    apart = {2.2: same[2.2], 10.0: dict(same[10.0], w_final=w * 2.0)}
+    assert not claim_2(apart)["pass"]
+
+
+def test_evaluate_claims_gives_eight_entries_in_order() -> None:
+    stacks = {d: {"sigma_min": 0.1, "cond": 9.0, "informativity_time": 0.0} for d in DEADLINES}
+    weights = {d: {"path_fraction": 0.9, "w_final": np.ones(10)} for d in DEADLINES}
+    entries = evaluate_claims(_paper_like(), stacks=stacks, weights=weights)
+    assert [e["id"] for e in entries] == list(range(1, 9))
+    assert all(e["pass"] for e in entries)
+    assert all(set(e) >= ENTRY_KEYS for e in entries)
+    nominal_only = evaluate_claims(_paper_like(), stacks=stacks, weights=weights, multi_ic=False)
+    assert [e["id"] for e in nominal_only] == [1, 2, 3, 4, 7, 8]
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def test_initial_states_scale_the_nominal_direction() -> None:
+    ics = initial_states(PAPER_X0)
+    norms = [float(np.linalg.norm(x)) for _, x in ics]
+    assert norms == pytest.approx(
+        [0.55, 1.02, 1.48, float(np.linalg.norm(PAPER_X0)), 2.40], abs=1e-12
+    )
+    labels = [lab for lab, _ in ics]
+    assert labels[3] == "nominal"
+    np.testing.assert_array_equal(ics[3][1], np.asarray(PAPER_X0))
+    x_nom = np.asarray(PAPER_X0) / np.linalg.norm(PAPER_X0)
+    for _, x in ics:
+        np.testing.assert_allclose(x / np.linalg.norm(x), x_nom, rtol=1e-12)
+
+
+def test_settling_time_and_path_fraction() -> None:
+    t = np.arange(0.0, 1.0, 0.01)
+    w = np.ones((t.size, 2))
+    w[t < 0.3] = 2.0  # moves once, at t = 0.3
+    assert settling_time(t, w) == pytest.approx(0.3)
+    assert settling_time(t, np.ones((t.size, 2))) == 0.0
+    # all the motion happens at the first update (t = 0), from w_initial = 0
+    assert weight_path_fraction(t, np.ones((t.size, 2)), np.zeros(2), 0.05) == 1.0
+    half = weight_path_fraction(t, w, np.ones(2) * 3.0, 0.05)  # 3 -> 2 at t=0, 2 -> 1 at 0.3
+    assert half == pytest.approx(0.5)
+
+
+def test_sigma_growth_is_monotone_and_matches_the_full_stack() -> None:
+    rng = np.random.default_rng(0)
+    omega = rng.normal(size=(30, 4))
+    filled = np.ones(30, dtype=bool)
+    g = sigma_growth(omega, filled)
+    assert np.all(g[:3] == 0.0)
+    assert np.all(np.diff(g[3:]) >= -1e-12)
+    assert g[-1] == pytest.approx(np.linalg.svd(omega, compute_uv=False)[-1])
+
+
+def test_design_entries_match_the_paper() -> None:
+    designs = {d: design(DesignParameters(deadline=d, n_basis=10)) for d in DEADLINES}
+    entries = design_entries(designs)
+    assert len(entries) == 10
+    assert all(e["pass"] for e in entries), [e for e in entries if not e["pass"]]
+    assert all(set(e) >= ENTRY_KEYS for e in entries)
+
+
+def test_refuses_an_existing_directory_without_force(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["reproduce", "--quick", "--out", str(tmp_path)]) == 2
+    assert "--force" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- one quick run
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], str]:
+    out = tmp_path_factory.mktemp("reproduce") / "results"
+    code = main(["reproduce", "--quick", "--out", str(out)])
+    assert code == 0
+    report = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    return out, report, (out / "report.md").read_text(encoding="utf-8")
+
+
+@pytest.mark.slow
+def test_quick_report_has_every_claim_and_design_number(
+    quick_run: tuple[Path, dict[str, Any], str],
+) -> None:
+    _, report, md = quick_run
+    assert [c["id"] for c in report["claims"]] == list(range(1, 9))
+    for entry in report["claims"] + report["design_numbers"]:
+        assert set(entry) >= ENTRY_KEYS, entry
+        assert isinstance(entry["pass"], bool)
+    assert len(report["design_numbers"]) == 10
+    assert all(e["pass"] for e in report["design_numbers"])
+    assert set(report["claims_by_protocol"]) == {"warm-start", "offline-pi"}
+    assert report["quick"] is True
+    assert report["wall_time_s"] > 0
+    for c in report["claims"]:
+        assert f"| {c['id']} |" in md
+
+
+@pytest.mark.slow
+def test_quick_runs_respect_the_bound_and_cover_the_table(
+    quick_run: tuple[Path, dict[str, Any], str],
+) -> None:
+    _, report, _ = quick_run
+    runs = report["runs"]
+    assert report["all_runs_respect_u_bound"]
+    for r in runs:
+        assert r["u_bound_respected"], r
+        assert r["max_abs_u"] is not None
+        assert r["max_abs_u"] < 8.0
+    head = [r for r in runs if r["protocol"] == report["headline_protocol"]]
+    assert {(r["method"], r["deadline"]) for r in head} == {
+        (m, d) for m in METHODS for d in DEADLINES
+    }
+    assert {r["ic"] for r in head} == {"nominal", "|x0|=2.40"}
+    cert = report["certificates"]
+    assert set(cert) == {"2.2", "10.0"}
+    for c in cert.values():
+        assert "critic" in c
+        assert "estimates" in c
+        assert c["estimates"]["eps_Hm"] >= 0.0
+
+
+@pytest.mark.slow
+def test_quick_writes_every_figure_as_png_and_pdf(
+    quick_run: tuple[Path, dict[str, Any], str],
+) -> None:
+    out, report, _ = quick_run
+    for stem in FIGURES:
+        for ext in ("png", "pdf"):
+            path = out / f"{stem}.{ext}"
+            assert path.is_file(), path
+            assert path.stat().st_size > 1000, path
+            assert f"{stem}.{ext}" in report["figures"]
