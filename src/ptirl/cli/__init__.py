@@ -13,11 +13,11 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from ptirl import __version__
-from ptirl.cli import _design, _reproduce, _run, _scenario, _show, _warmstart
+from ptirl.cli import _design, _reproduce, _run, _scenario, _show, _sweep, _warmstart
 from ptirl.cli._design import format_design_table
 
 #: The command modules, in the order ``ptirl --help`` lists them.
-COMMANDS = (_design, _run, _reproduce, _warmstart, _scenario, _show)
+COMMANDS = (_design, _run, _reproduce, _sweep, _warmstart, _scenario, _show)
 
 __all__ = ["COMMANDS", "build_parser", "format_design_table", "main"]
 
