@@ -45,7 +45,6 @@ def _run_warmstart(args: argparse.Namespace) -> int:
     from ptirl.experiments import runner
     from ptirl.experiments.scenario import load_scenario
     from ptirl.results import ManifestStart, write_json, write_results
-    from ptirl.warmstart import CertificateError, koopman_warm_start
 
     sc = load_scenario(args.scenario)
     manifest = ManifestStart("warmstart", {"scenario": sc.model_dump(mode="json")}, seed=sc.seed)
@@ -63,24 +62,21 @@ def _run_warmstart(args: argparse.Namespace) -> int:
         file=sys.stderr,
         flush=True,
     )
-    try:
-        ws = koopman_warm_start(
-            plant,
-            basis,
-            game,
-            omega_radius=radius,
-            n_traj=args.n_traj,
-            horizon=args.horizon,
-            dt=sc.simulation.dt,
-            seed=sc.seed,
-            proceed_without_certificate=args.proceed_without_certificate,
-        )
-    except CertificateError as exc:
-        failed = "; ".join(exc.certificate.failures)
-        raise ValueError(
-            f"App. B certificate does not hold on ‖x‖ <= {radius:g}: {failed}; pass "
-            f"--proceed-without-certificate to write the uncertified warm start"
-        ) from None
+    learner = sc.learner.model_copy(
+        update={
+            "warm_start_radius": radius,
+            "koopman_trajectories": args.n_traj,
+            "koopman_horizon": args.horizon,
+            "proceed_without_certificate": args.proceed_without_certificate,
+        }
+    )
+    ws = runner.koopman_for_scenario(
+        sc.model_copy(update={"learner": learner}),
+        plant,
+        basis,
+        game,
+        proceed_hint="pass --proceed-without-certificate to write the uncertified warm start",
+    )
     summary = ws.summary()
     record = {
         "scenario": sc.name,

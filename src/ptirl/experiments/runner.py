@@ -520,7 +520,7 @@ def prepare_scenario(
                     f"Koopman warm start: {lrn.koopman_trajectories} excitation trajectories "
                     f"of {lrn.koopman_horizon:g} s in ‖x‖ <= {lrn.warm_start_radius:g}"
                 )
-                koop = _koopman(sc, plant, basis, game)
+                koop = koopman_for_scenario(sc, plant, basis, game)
                 w = jnp.asarray(koop.weights)
                 warm_info = koop.summary()
                 data_time += koop.data_time
@@ -857,9 +857,19 @@ def exogenous_assumptions(
     return out
 
 
-def _koopman(sc: Scenario, plant: ControlAffinePlant, basis: Basis, game: Game) -> Any:
-    """App. B's warm start for the scenario; ``ScenarioError`` when its certificate fails
-    and ``learner.proceed_without_certificate`` is false."""
+def koopman_for_scenario(
+    sc: Scenario,
+    plant: ControlAffinePlant,
+    basis: Basis,
+    game: Game,
+    *,
+    proceed_hint: str = "set learner.proceed_without_certificate = true to run with it anyway",
+) -> Any:
+    """App. B's warm start with the scenario's ``learner.koopman_*`` settings.
+
+    Raises ``ScenarioError`` (naming the failed inequality, then ``proceed_hint``) when the
+    certificate fails and ``learner.proceed_without_certificate`` is false.
+    """
     from ptirl.warmstart import CertificateError, koopman_warm_start
 
     lrn = sc.learner
@@ -878,9 +888,8 @@ def _koopman(sc: Scenario, plant: ControlAffinePlant, basis: Basis, game: Game) 
     except CertificateError as exc:
         failed = "; ".join(exc.certificate.failures)
         raise ScenarioError(
-            f"learner.warm_start = 'koopman': App. B certificate does not hold on "
-            f"‖x‖ <= {lrn.warm_start_radius:g}: {failed}; set "
-            f"learner.proceed_without_certificate = true to run with it anyway"
+            f"App. B certificate does not hold on ‖x‖ <= {lrn.warm_start_radius:g}: "
+            f"{failed}; {proceed_hint}"
         ) from None
 
 
