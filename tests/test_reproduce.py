@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -321,3 +322,34 @@ def test_quick_writes_every_figure_as_png_and_pdf(
             assert path.is_file(), path
             assert path.stat().st_size > 1000, path
             assert f"{stem}.{ext}" in report["figures"]
+
+
+@pytest.mark.slow
+def test_quick_directory_has_a_manifest_that_ptirl_show_verifies(
+    quick_run: tuple[Path, dict[str, Any], str],
+    capsys: pytest.CaptureFixture[str],
+    tmp_path: Path,
+) -> None:
+    out, report, _ = quick_run
+    manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
+    assert manifest["command"] == "reproduce"
+    assert manifest["status"] == "complete"
+    assert manifest["reproduce"]["quick"] is True
+    # every scenario the reproduction ran, one per protocol and deadline, with its hash
+    assert set(manifest["scenarios"]) == {
+        f"{p}@{d:g}" for p in report["claims_by_protocol"] for d in DEADLINES
+    }
+    assert len(manifest["scenarios_sha256"]) == 64
+    assert {"report.json", "report.md"} <= set(manifest["files"])
+    assert all(f in manifest["files"] for f in report["figures"])
+    capsys.readouterr()
+    assert main(["show", str(out)]) == 0
+    shown = capsys.readouterr().out
+    assert "command     reproduce" in shown
+    assert f"{len(manifest['files'])} of {len(manifest['files'])} verified" in shown
+    # a changed file is caught (in a copy: the fixture's directory is shared)
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "report.md").write_text("edited\n", encoding="utf-8")
+    assert main(["show", str(copy)]) == 2
+    assert "report.md" in capsys.readouterr().err

@@ -52,16 +52,18 @@ def _run_reproduce(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ptirl.experiments.reproduce import reproduce, write_reproduction
+    from ptirl.results import ManifestStart
 
     out = Path(args.out)
     if out.exists() and not args.force:
         raise ValueError(f"output directory {out} exists; pass --force to overwrite it")
     start = time.perf_counter()
+    started = ManifestStart("reproduce", {})
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs = {args.jobs}: must be an integer >= 1")
     repro = reproduce(quick=args.quick, variants=args.variants, jobs=args.jobs, progress=_progress)
     _progress(f"writing figures and reports to {out}")
-    report = write_reproduction(repro, out, force=args.force)
+    report = write_reproduction(repro, out, force=args.force, started=started)
     wall = time.perf_counter() - start
     claims = report["claims"]
     print(
@@ -78,5 +80,8 @@ def _run_reproduce(args: argparse.Namespace) -> int:
         f"wall time {wall:.1f} s with {repro.settings['jobs']} worker process(es) "
         f"(report.json: {report['wall_time_s']:.1f} s)"
     )
-    print(f"results in {out} (report.md, report.json, {len(report['figures'])} figure files)")
+    print(
+        f"results in {out} (report.md, report.json, manifest.json, "
+        f"{len(report['figures'])} figure files; check them with: ptirl show {out})"
+    )
     return 0

@@ -1816,15 +1816,45 @@ def _failure_notes(repro: Reproduction) -> list[str]:
     return notes
 
 
-def write_reproduction(repro: Reproduction, out: Path, *, force: bool = False) -> dict[str, Any]:
-    """Write the figures (PNG and PDF), ``report.json`` and ``report.md`` into ``out``.
+def reproduction_inputs(repro: Reproduction) -> dict[str, Any]:
+    """The resolved inputs of a reproduction, for its ``manifest.json``: the options and
+    every scenario it ran (one per deadline and protocol), as JSON."""
+    return {
+        "reproduce": {
+            "quick": repro.quick,
+            "variants": bool(repro.settings.get("variants_run")),
+            "jobs": repro.settings.get("jobs"),
+            "headline_protocol": repro.headline,
+        },
+        "scenarios": {
+            f"{protocol}@{d:g}": scenario_for(d, protocol, quick=repro.quick).model_dump(
+                mode="json"
+            )
+            for protocol in repro.protocols
+            for d in DEADLINES
+        },
+    }
 
+
+def write_reproduction(
+    repro: Reproduction, out: Path, *, force: bool = False, started: Any = None
+) -> dict[str, Any]:
+    """Write the figures (PNG and PDF), ``report.json``, ``report.md`` and ``manifest.json``
+    into ``out``.
+
+    ``started``: the :class:`ptirl.results.ManifestStart` taken when the reproduction began
+    (its inputs are replaced by :func:`reproduction_inputs`); by default the manifest's
+    start is the start of writing. ``ptirl show DIR`` verifies the directory against it.
     Returns the report (``report.json``'s content). Raises ``ValueError`` if ``out`` exists
     and ``force`` is false.
     """
-    from ptirl import plotting
-    from ptirl.results import write_json, write_results
+    import dataclasses
 
+    from ptirl import plotting
+    from ptirl.results import ManifestStart, write_json, write_results
+
+    start = started if started is not None else ManifestStart("reproduce", {})
+    manifest = dataclasses.replace(start, command="reproduce", inputs=reproduction_inputs(repro))
     t0 = time.perf_counter()
     report = repro.to_json()
 
@@ -1838,7 +1868,7 @@ def write_reproduction(repro: Reproduction, out: Path, *, force: bool = False) -
         write_json(tmp / "report.json", _clean(report))
         (tmp / "report.md").write_text(report_markdown(repro, report), encoding="utf-8")
 
-    write_results(Path(out), force=force, writer=writer)
+    write_results(Path(out), force=force, writer=writer, manifest=manifest)
     return report
 
 
