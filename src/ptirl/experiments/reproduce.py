@@ -235,6 +235,18 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         "basis": {"degrees": [2, 4]},
     },
     "offline-pi, 20 Gaussian RBFs (paper text)": {"basis": {"family": "rbf", "n_rbf": 20}},
+    # App. B: the Koopman warm start on the manipulator does not certify (2‖P‖c_K > λ_min(Q),
+    # `ptirl warmstart paper-tp2.2`), so these proceed without the certificate and say so
+    "Koopman warm start (App. B, uncertified), no PI": {
+        "learner": {
+            "warm_start": "koopman",
+            "policy_iterations": 0,
+            "proceed_without_certificate": True,
+        }
+    },
+    "Koopman warm start (App. B, uncertified), then offline PI": {
+        "learner": {"warm_start": "koopman", "proceed_without_certificate": True}
+    },
 }
 
 Progress = Callable[[str], None]
@@ -1024,9 +1036,11 @@ def _variant_row(
         "data": data,
         "pi_rounds": lrn.policy_iterations if lrn.data == "bank" else 0,
         "warm_start": (
-            f"{lrn.warm_start} ({lrn.warm_start_rounds} rounds)"
-            if lrn.warm_start != "none" and lrn.data == "bank"
-            else "none (W0 = 0)"
+            "none (W0 = 0)"
+            if lrn.warm_start == "none" or lrn.data != "bank"
+            else f"koopman ({lrn.koopman_trajectories} trajectories of {lrn.koopman_horizon:g} s)"
+            if lrn.warm_start == "koopman"
+            else f"{lrn.warm_start} ({lrn.warm_start_rounds} rounds)"
         ),
         "probing": f"{lrn.probe_amplitude:g}",
         "status": "failed" if result is None else result.status,
@@ -1034,6 +1048,7 @@ def _variant_row(
         "state_norm_at_2.2": _finite(m.get("state_norm_at_deadline")),
         "entry_time": _finite(m.get("entry_time")),
         "max_abs_u": _finite(m.get("max_abs_u")),
+        "data_collection_time": _finite(m.get("data_collection_time")),
         "source": source,
     }
 
@@ -1708,6 +1723,7 @@ def report_markdown(repro: Reproduction, report: Mapping[str, Any] | None = None
                 "‖x(2.2)‖",
                 "entry [s]",
                 "max|u|",
+                "data time [s]",
                 "status",
                 "source",
             ],
@@ -1722,6 +1738,7 @@ def report_markdown(repro: Reproduction, report: Mapping[str, Any] | None = None
                     v["state_norm_at_2.2"],
                     v["entry_time"],
                     _num(v["max_abs_u"], ".6g"),
+                    _num(v.get("data_collection_time"), ".4g"),
                     v["status"] + (f" ({v['reason']})" if v.get("reason") else ""),
                     v["source"],
                 )
