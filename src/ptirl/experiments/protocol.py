@@ -15,8 +15,11 @@ rounds are the policy-iteration scheme of zero-sum games (Kleinman-like for the 
 
 from __future__ import annotations
 
+import functools
+import threading
 from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -44,6 +47,44 @@ def _zero(dim: int) -> Callable[[jnp.ndarray], jnp.ndarray]:
     return lambda t: jnp.zeros((dim,))
 
 
+# Compiled bank programs, keyed by the identity of (plant, controller): the weights and the
+# start states are arguments, so the rounds of a policy iteration (and the banks of a
+# reproduction) compile once instead of once per round. The entries hold the objects, so
+# an id is never reused while its entry lives; the cache is small and evicts the oldest.
+_BANKS: dict[tuple[int, int], tuple[Any, Any, IRLController, Callable[..., Any]]] = {}
+_BANKS_LOCK = threading.Lock()
+_BANKS_MAX = 8
+
+
+def _bank_program(
+    plant: ControlAffinePlant, controller: IRLController
+) -> tuple[IRLController, Callable[..., Any]]:
+    key = (id(plant), id(controller))
+    with _BANKS_LOCK:
+        hit = _BANKS.get(key)
+        if hit is not None and hit[0] is plant and hit[1] is controller:
+            return hit[2], hit[3]
+    frozen = replace(controller, critic=None, recording="none", probe_until=np.inf)
+    run = make_simulator(
+        plant,
+        frozen,
+        attack=_zero(plant.n_input),
+        disturbance=_zero(plant.n_disturbance),
+        n_steps=frozen.window_steps,
+    )
+
+    def windows(x0s: jnp.ndarray, state0: Any) -> tuple[jnp.ndarray, jnp.ndarray]:
+        recs = jax.vmap(lambda x0: run(x0, state0)[1])(x0s)
+        return recs.omega[:, -1], recs.target[:, -1]
+
+    program = jax.jit(windows)
+    with _BANKS_LOCK:
+        if len(_BANKS) >= _BANKS_MAX:
+            _BANKS.pop(next(iter(_BANKS)))
+        _BANKS[key] = (plant, controller, frozen, program)
+    return frozen, program
+
+
 def collect_bank(
     plant: ControlAffinePlant,
     controller: IRLController,
@@ -53,19 +94,38 @@ def collect_bank(
     """Measure one window of length ``T`` from each row of ``x0s``; return ``(ω, c)``.
 
     The controller's critic and recording are switched off for the bank (the policy is
-    frozen at ``weights``); its probing signal and off-policy mode are kept.
+    frozen at ``weights``); its probing signal and off-policy mode are kept. The program
+    is compiled once per ``(plant, controller)`` and bank size; ``weights`` and ``x0s``
+    are its arguments.
     """
-    frozen = replace(controller, critic=None, recording="none", probe_until=np.inf)
-    run = make_simulator(
-        plant,
-        frozen,
-        attack=_zero(plant.n_input),
-        disturbance=_zero(plant.n_disturbance),
-        n_steps=frozen.window_steps,
-    )
+    frozen, program = _bank_program(plant, controller)
     state0 = frozen.init(weights, k=1)
-    recs = jax.jit(jax.vmap(lambda x0: run(x0, state0)[1]))(jnp.asarray(x0s))
-    return recs.omega[:, -1], recs.target[:, -1]
+    return program(jnp.asarray(x0s, dtype=jnp.float64), state0)
+
+
+@functools.lru_cache(maxsize=16)
+def _fit_program(critic: CriticLaw, dt: float, max_steps: int, tol: float) -> Callable[..., Any]:
+    """The compiled fixed-point iteration of :func:`fit_weights` (stack as arguments)."""
+
+    def fit(
+        w0: jnp.ndarray, omega: jnp.ndarray, target: jnp.ndarray, filled: jnp.ndarray
+    ) -> tuple[jnp.ndarray, jnp.ndarray]:
+        def cond(c: tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]) -> jnp.ndarray:
+            _, n, moved = c
+            return (n < max_steps) & moved
+
+        def body(
+            c: tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray],
+        ) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+            w, n, _ = c
+            w_new = critic.step(w, omega, target, filled, dt)
+            moved = jnp.max(jnp.abs(w_new - w)) > tol * (1.0 + jnp.max(jnp.abs(w_new)))
+            return w_new, n + 1, moved
+
+        w, n, _ = jax.lax.while_loop(cond, body, (w0, jnp.asarray(0), jnp.asarray(True)))
+        return w, n
+
+    return jax.jit(fit)
 
 
 def fit_weights(
@@ -82,21 +142,11 @@ def fit_weights(
     Returns the weights and the number of implicit steps taken.
     """
 
-    def cond(c: tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]) -> jnp.ndarray:
-        _, n, moved = c
-        return (n < max_steps) & moved
-
-    def body(
-        c: tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray],
-    ) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
-        w, n, _ = c
-        w_new = critic.step(w, stack.omega, stack.target, stack.filled, dt)
-        moved = jnp.max(jnp.abs(w_new - w)) > tol * (1.0 + jnp.max(jnp.abs(w_new)))
-        return w_new, n + 1, moved
-
-    w, n, _ = jax.jit(
-        lambda w0: jax.lax.while_loop(cond, body, (w0, jnp.asarray(0), jnp.asarray(True)))
-    )(jnp.asarray(weights, dtype=jnp.float64))
+    try:
+        program = _fit_program(critic, float(dt), int(max_steps), float(tol))
+    except TypeError:  # a critic law that cannot be hashed: compile for this call
+        program = _fit_program.__wrapped__(critic, float(dt), int(max_steps), float(tol))
+    w, n = program(jnp.asarray(weights, dtype=jnp.float64), stack.omega, stack.target, stack.filled)
     return w, int(n)
 
 
