@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 import json
 import math
@@ -498,6 +499,34 @@ def test_cli_sweep_rejects_bad_input(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "\n" not in err
     assert main(["sweep", "paper-tp2.2", "--deadlines", "20", "--out", str(tmp_path / "o")]) == 2
     assert "horizon" in capsys.readouterr().err
+
+
+def test_cli_method_flags_compare_laws(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(SMALL + "\n[sweep.disturbance]\nkind = 'zero'\n", encoding="utf-8")
+    out = tmp_path / "out"
+    code = main(
+        ["sweep", str(path), "--out", str(out), "--radii", "0.3", "--n-runs", "2",
+         "--deadlines", "1.0", "--method", "predefined_time", "--method", "gradient:1000",
+         "--no-figures"]
+    )  # fmt: skip
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    methods = summary["spec"]["methods"]
+    assert [(m["law"], m["gain"]) for m in methods] == [
+        ("predefined_time", None),
+        ("gradient", 1000.0),
+    ]
+    with (out / "statistics.csv").open(encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["method"] for r in rows} == {"predefined_time", "gradient"}
+    capsys.readouterr()
+    # a law that needs a gain, a bad gain, an unknown law: one line, exit 2
+    for bad, word in (("fixed_time", "gain"), ("gradient:fast", "number"), ("newton", "law")):
+        assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--method", bad]) == 2
+        err = capsys.readouterr().err.strip()
+        assert word in err, (bad, err)
+        assert "\n" not in err
 
 
 # --------------------------------------------------------------------------- Dask

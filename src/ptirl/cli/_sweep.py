@@ -56,6 +56,15 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         default=None,
         help="data protocol across deadlines [shared]",
     )
+    p.add_argument(
+        "--method",
+        dest="methods",
+        action="append",
+        metavar="LAW[:GAIN]",
+        default=None,
+        help="a critic law to compare, repeatable: predefined_time (gain from the design), "
+        "fixed_time:GAIN, gradient:GAIN [default: the scenario's learner.law]",
+    )
     p.add_argument("--quick", action="store_true", help="a small study (16 runs, 3 radii)")
     p.add_argument(
         "--scheduler",
@@ -154,6 +163,20 @@ def load_sweep(source: str, overrides: dict[str, Any]) -> Any:
         raise ValueError(f"invalid sweep: {format_validation_error(exc)}") from None
 
 
+def parse_method(text: str) -> dict[str, Any]:
+    """``"LAW"`` or ``"LAW:GAIN"`` → a ``MethodSpec`` table (validated by the sweep)."""
+    law, sep, gain = text.partition(":")
+    out: dict[str, Any] = {"law": law.strip()}
+    if sep:
+        try:
+            out["gain"] = float(gain)
+        except ValueError:
+            raise ValueError(
+                f"--method {text!r}: the gain after ':' must be a number, e.g. fixed_time:1000"
+            ) from None
+    return out
+
+
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     quick = args.quick
     out: dict[str, Any] = {
@@ -163,6 +186,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         "seed": args.seed,
         "protocol": args.protocol,
         "keep_trajectories": True if args.trajectories else None,
+        "methods": [parse_method(m) for m in args.methods] if args.methods else None,
     }
     radii = args.radii or (QUICK["radii"] if quick else None)
     if radii:
