@@ -135,15 +135,19 @@ def select_informative(
             f"data bank size = {n_bank} is below the stack size k = {k}; need >= k windows"
         )
     stack = ReplayStack.empty(k, n_basis)
+    omega = jnp.asarray(omega, dtype=jnp.float64)
+    target = jnp.asarray(target, dtype=jnp.float64)
+    for _ in range(passes):
+        stack = _maximize_pass(stack, omega, target)
+    return stack
+
+
+@jax.jit
+def _maximize_pass(stack: ReplayStack, omega: jnp.ndarray, target: jnp.ndarray) -> ReplayStack:
+    """One pass of the ``"maximize"`` policy over a bank (compiled once per shape)."""
     accept = jnp.ones((), dtype=bool)
 
-    @jax.jit
-    def one_pass(s: ReplayStack) -> ReplayStack:
-        def body(st: ReplayStack, row: tuple[jnp.ndarray, jnp.ndarray]) -> tuple[ReplayStack, None]:
-            return record(st, row[0], row[1], accept, "maximize"), None
+    def body(st: ReplayStack, row: tuple[jnp.ndarray, jnp.ndarray]) -> tuple[ReplayStack, None]:
+        return record(st, row[0], row[1], accept, "maximize"), None
 
-        return jax.lax.scan(body, s, (omega, target))[0]
-
-    for _ in range(passes):
-        stack = one_pass(stack)
-    return stack
+    return jax.lax.scan(body, stack, (omega, target))[0]
