@@ -121,48 +121,6 @@ class TextProgress(ProgressMeter):
         """The phase ended."""
 
 
-def load_sweep(source: str, overrides: dict[str, Any]) -> Any:
-    """A built-in name or a TOML file (with an optional ``[sweep]`` table) → ``SweepSpec``.
-
-    ``overrides``: sweep fields from the command line (``None`` values are ignored; the
-    ``min_deadline`` entry is merged into the file's).
-    """
-    import tomllib
-
-    from pydantic import ValidationError
-
-    from ptirl.experiments.scenario import BUILTIN, Scenario, format_validation_error, load_scenario
-    from ptirl.experiments.sweep import SweepSpec
-
-    table: dict[str, Any] = {}
-    if source in BUILTIN or not Path(source).is_file():
-        scenario = load_scenario(source)
-    else:
-        try:
-            data = tomllib.loads(Path(source).read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise ValueError(f"cannot read scenario file {source}: {exc}") from None
-        table = data.pop("sweep", {})
-        if not table:
-            scenario = load_scenario(source)
-        else:
-            try:
-                scenario = Scenario.model_validate(data)
-            except ValidationError as exc:
-                raise ValueError(
-                    f"invalid scenario {source}: {format_validation_error(exc)}"
-                ) from None
-    search = "min_deadline" in overrides or "min_deadline" in table
-    md = {**table.get("min_deadline", {}), **overrides.pop("min_deadline", {})}
-    merged = {**table, **{k: v for k, v in overrides.items() if v is not None}}
-    if search:
-        merged["min_deadline"] = md
-    try:
-        return SweepSpec.model_validate({**merged, "scenario": scenario})
-    except ValidationError as exc:
-        raise ValueError(f"invalid sweep: {format_validation_error(exc)}") from None
-
-
 def parse_method(text: str) -> dict[str, Any]:
     """``"LAW"`` or ``"LAW:GAIN"`` → a ``MethodSpec`` table (validated by the sweep)."""
     law, sep, gain = text.partition(":")
@@ -257,7 +215,7 @@ def _print_tables(result: Any) -> None:
 
 def _run_sweep(args: argparse.Namespace) -> int:
     from ptirl.experiments.batch import DaskExecutor, LocalExecutor
-    from ptirl.experiments.sweep import run_sweep
+    from ptirl.experiments.sweep import load_sweep, run_sweep
     from ptirl.results import (
         ManifestStart,
         check_writable,

@@ -117,6 +117,7 @@ __all__ = [
     "SweepResult",
     "SweepSpec",
     "data_protocol",
+    "load_sweep",
     "run_sweep",
     "sample_initial_states",
     "sample_signal_params",
@@ -353,6 +354,50 @@ class NoProgress(ProgressMeter):
 
 
 # --------------------------------------------------------------------------- signals
+
+
+def load_sweep(source: str, overrides: dict[str, Any] | None = None) -> SweepSpec:
+    """A built-in name or a TOML file (with an optional ``[sweep]`` table) → ``SweepSpec``,
+    exactly as ``ptirl sweep SOURCE`` reads it.
+
+    ``overrides``: sweep fields from the command line (``None`` values are ignored; the
+    ``min_deadline`` entry is merged into the file's).
+    """
+    import tomllib
+    from pathlib import Path
+
+    from pydantic import ValidationError
+
+    from ptirl.experiments.scenario import BUILTIN, format_validation_error, load_scenario
+
+    overrides = dict(overrides or {})
+    table: dict[str, Any] = {}
+    if source in BUILTIN or not Path(source).is_file():
+        scenario = load_scenario(source)
+    else:
+        try:
+            data = tomllib.loads(Path(source).read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            raise ValueError(f"cannot read scenario file {source}: {exc}") from None
+        table = data.pop("sweep", {})
+        if not table:
+            scenario = load_scenario(source)
+        else:
+            try:
+                scenario = Scenario.model_validate(data)
+            except ValidationError as exc:
+                raise ValueError(
+                    f"invalid scenario {source}: {format_validation_error(exc)}"
+                ) from None
+    search = "min_deadline" in overrides or "min_deadline" in table
+    md = {**table.get("min_deadline", {}), **overrides.pop("min_deadline", {})}
+    merged = {**table, **{k: v for k, v in overrides.items() if v is not None}}
+    if search:
+        merged["min_deadline"] = md
+    try:
+        return SweepSpec.model_validate({**merged, "scenario": scenario})
+    except ValidationError as exc:
+        raise ValueError(f"invalid sweep: {format_validation_error(exc)}") from None
 
 
 def sample_signal_params(
