@@ -28,6 +28,7 @@ nav:
   - Tutorials:
       - Reproduce the paper: tutorials/paper.md
       - Bring your own plant: tutorials/own_plant.md
+      - A sweep and the minimum feasible deadline: tutorials/sweep.md
       - The controller outside ptirl: tutorials/outside_simulator.md
       - A Gymnasium environment: tutorials/gymnasium_env.md
   - Theory to code: theory-to-code.md

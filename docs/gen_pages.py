@@ -2,7 +2,7 @@
 
 Run from anywhere (with ptirl and the ``docs`` extra installed)::
 
-    python docs/gen_pages.py                    # everything, tutorials included (~3 min)
+    python docs/gen_pages.py                    # everything, tutorials included (~4 min)
     python docs/gen_pages.py --skip-tutorials   # reference pages and the theory table only
     mkdocs build --strict
 
@@ -66,6 +66,7 @@ API_ORDER = (
 TUTORIAL_LIST = (
     ("paper.py", ()),
     ("own_plant.py", ("pendulum.py", "pendulum.toml")),
+    ("sweep.py", ()),
     ("outside_simulator.py", ()),
     ("gymnasium_env.py", ()),
 )
