@@ -213,7 +213,16 @@ class MethodSpec(BaseModel):
 
 
 class MinDeadlineSpec(BaseModel):
-    """The search for the minimum feasible deadline."""
+    """The search for the minimum feasible deadline.
+
+    A run meets ``T_p`` when ``‖x(t)‖ ≤ r_x`` from some ``t ≤ T_p`` to the end of the
+    horizon, so the check that the state *stays* inside is only as long as
+    ``horizon − T_p``: keep ``high`` well below the horizon (with ``high`` equal to it,
+    "meets" reduces to "inside at the last sample"). Each row's ``verdict`` is
+    ``"bracketed"`` (``deadline_min`` is the top of the final bracket; when that is ``high``,
+    only ``high`` was met), ``"met at low"`` or ``"infeasible up to high"``; its
+    ``evaluations`` list every ``T_p`` tried with the share that met it.
+    """
 
     model_config = _CFG
     fraction: Unit = Field(0.95, description="share of runs that must meet the deadline")
@@ -223,7 +232,11 @@ class MinDeadlineSpec(BaseModel):
         [1.0, 0.75, 1.5], description="ū as multiples of the scenario's (1 = the paper's 8)"
     )
     low: PosFloat | None = Field(None, description="smallest T_p [s]; default T_E + T + 0.05")
-    high: PosFloat | None = Field(None, description="largest T_p [s]; default min(10, horizon)")
+    high: PosFloat | None = Field(
+        None,
+        description="largest T_p [s]; default min(10, horizon); keep it well below the "
+        "horizon, which ends the check that runs stay inside r_x",
+    )
     relative_tolerance: PosFloat = Field(0.02, description="stop when high/low <= 1 + this")
     max_steps: Annotated[int, Field(ge=1)] = Field(10, description="bisection steps at most")
 
