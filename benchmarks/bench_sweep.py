@@ -175,6 +175,98 @@ def batched(env: dict[str, Any], sizes: list[int], seconds: float, repeat: int) 
     return out
 
 
+def _per_run_step_us(
+    sim: BatchSimulator, inputs: RunInputs, data: DataInputs, repeat: int
+) -> float:
+    sim.run(inputs, data)
+    wall, _ = _median_time(lambda: sim.run(inputs, data), repeat)
+    b = int(np.asarray(inputs.lambda_x).shape[0])
+    return wall / (b * (sim.config.n_steps + 1)) * 1e6
+
+
+def ceiling(env: dict[str, Any], size: int, seconds: float, repeat: int) -> dict[str, Any]:
+    """How far batching can go on this machine, measured on the same program.
+
+    * ``no_critic``: the batched loop with the critic never switched on (``learn_from``
+      beyond the horizon: plant, RK4, basis, policy, windows, statistics), at batch 1 and
+      at ``size``. Their ratio is what batching would give if the critic step were free.
+    * ``newton_iteration``: one damped-Newton iteration of the batched critic step (the
+      residuals, gradient, packed Hessian product and solve of ``batched_prox_step``,
+      without its line search and stopping logic) per lane at ``size``: times the measured
+      iterations per step, the least an exact implicit step can cost with this method.
+    * ``bound_per_core``: one-by-one µs per step / (no-critic batched + that floor): the
+      largest speed-up over one-by-one any implementation of this critic solve reaches on
+      one core; ``× workers`` with independent chunks on every core.
+    """
+    sc, data = env["sc"], env["data"]
+    n_steps = round(seconds / sc.simulation.dt)
+    frozen = sc.model_copy(
+        update={"learner": sc.learner.model_copy(update={"learn_from": 10 * seconds + 1.0})}
+    )
+    out: dict[str, Any] = {"size": size}
+    for name, scen in (("no_critic", frozen), ("with_critic", sc)):
+        row = {}
+        for b in (1, size):
+            sim = BatchSimulator(SimulatorConfig(scenario=scen, n_steps=n_steps))
+            row[str(b)] = _per_run_step_us(sim, _inputs(env, b, n_steps), data, repeat)
+        row["ratio"] = row["1"] / row[str(size)]
+        out[name] = row
+    # one Newton iteration of the batched step, per lane (shared stack, as in a bank sweep)
+    stack = jnp.asarray(data.omega)
+    k, n = stack.shape
+    upper = np.triu_indices(n)
+    outer = stack[:, upper[0]] * stack[:, upper[1]]
+    rng = np.random.default_rng(1)
+    w = jnp.asarray(W_FIXED + 0.01 * rng.standard_normal((size, n)))
+    online = jnp.asarray(stack[rng.integers(0, k, size)])
+    target = jnp.asarray(np.tile(np.append(data.target0, 0.0), (size, 1)))
+    inv = 1.0 / (env["res"].alpha_c * sc.simulation.dt)
+    exps = (float(sc.design.gamma1), float(sc.design.gamma2))
+
+    def one_iteration(w: Any) -> Any:
+        from ptirl.experiments.batch import _loss_terms_fast
+
+        e = jnp.concatenate([w @ stack.T, jnp.sum(online * w, -1, keepdims=True)], -1) + target
+        val, g_e, c_e = _loss_terms_fast(e, exps)
+        grad = g_e[:, :-1] @ stack + g_e[:, -1:] * online + inv * (w - W_FIXED)
+        packed = c_e[:, :-1] @ outer + c_e[:, -1:] * online[:, upper[0]] * online[:, upper[1]]
+        hess = jnp.zeros((size, n, n)).at[:, upper[0], upper[1]].set(packed)
+        hess = hess + jnp.swapaxes(jnp.triu(hess, 1), 1, 2) + inv * jnp.eye(n)
+        d = jax.vmap(lambda a, b: jax.scipy.linalg.solve(a, b, assume_a="pos"))(hess, grad)
+        return w - d + 0.0 * jnp.sum(val)
+
+    fn = jax.jit(one_iteration)
+    jax.block_until_ready(fn(w))
+    wall, _ = _median_time(lambda: fn(w), max(repeat, 20))
+    out["newton_iteration_us_per_lane"] = wall / size * 1e6
+    return out
+
+
+def machine_throughput(
+    env: dict[str, Any], size: int, seconds: float, workers: int
+) -> dict[str, Any]:
+    """Batched throughput with ``workers`` chunks of ``size`` running at once (threads, as
+    ``ptirl sweep --workers``): what the whole machine does, not one core."""
+    from ptirl.experiments.batch import ChunkTask
+
+    sc = env["sc"]
+    n_steps = round(seconds / sc.simulation.dt)
+    cfg = SimulatorConfig(scenario=sc, n_steps=n_steps).model_dump_json()
+    tasks = [ChunkTask(cfg, _inputs(env, size, n_steps), env["data"], size)] * (2 * workers)
+    list(LocalExecutor(1).map(tasks[:1]))  # compile
+    t = time.perf_counter()
+    list(LocalExecutor(workers).map(tasks))
+    wall = time.perf_counter() - t
+    runs = len(tasks) * size
+    return {
+        "workers": workers,
+        "size": size,
+        "runs": runs,
+        "wall_s": wall,
+        "run_seconds_per_wall_second": runs * seconds / wall,
+    }
+
+
 def newton_iterations(env: dict[str, Any], seconds: float) -> dict[str, float]:
     """Mean Newton iterations and Armijo halvings per critic step on one run (a copy of
     ``prox_step`` with counters; the numbers it computes are the same)."""
@@ -321,6 +413,21 @@ def main() -> None:
         row["ratio_to_make_simulator_run"] = row["run_seconds_per_wall_second"] / single_tp
     it = newton_iterations(env, 3.0)
     report["critic_iterations"] = it
+    mid = 64 if 64 in args.sizes else max(args.sizes)
+    print(f"ceiling of batching (batch {mid}):")
+    cl = ceiling(env, mid, args.seconds, args.repeat)
+    floor_us = cl["newton_iteration_us_per_lane"] * it["newton_per_step"]
+    cl["critic_floor_us_per_lane_step"] = floor_us
+    one_us = cl["with_critic"]["1"]
+    cl["bound_per_core"] = one_us / (cl["no_critic"][str(mid)] + floor_us)
+    cl["bound_machine"] = cl["bound_per_core"] * args.workers
+    report["ceiling"] = cl
+    mt = machine_throughput(env, mid, args.seconds, args.workers)
+    mt["ratio_to_one_by_one"] = (
+        mt["run_seconds_per_wall_second"]
+        / report["batched"]["one_by_one"]["run_seconds_per_wall_second"]
+    )
+    report["machine_throughput"] = mt
     fl = flops_per_step(4, 2, 10, 200, it["newton_per_step"], it["halvings_per_step"])
     report["flops_per_step_estimate"] = fl
     peak = peak_gflops()
@@ -353,6 +460,19 @@ def main() -> None:
             "one by one: run·s per wall s",
             report["batched"]["one_by_one"]["run_seconds_per_wall_second"],
         ),
+        (
+            f"batch {mid} on {args.workers} threads: run·s per wall s",
+            mt["run_seconds_per_wall_second"],
+        ),
+        (f"batch {mid} on {args.workers} threads: ratio to one by one", mt["ratio_to_one_by_one"]),
+        ("no critic: µs per run-step, batch 1", cl["no_critic"]["1"]),
+        (f"no critic: µs per run-step, batch {mid}", cl["no_critic"][str(mid)]),
+        ("no critic: batching ratio (critic-free ceiling)", cl["no_critic"]["ratio"]),
+        (f"with critic: batching ratio at {mid}", cl["with_critic"]["ratio"]),
+        ("one Newton iteration: µs per lane", cl["newton_iteration_us_per_lane"]),
+        ("critic floor: µs per lane-step", floor_us),
+        ("bound on the ratio, one core", cl["bound_per_core"]),
+        (f"bound on the ratio, {args.workers} cores", cl["bound_machine"]),
         ("Newton iterations per step", it["newton_per_step"]),
         ("flop per step (batched path, est.)", fl["per_step_batched"]),
         ("flop per step (single path, est.)", fl["per_step_single"]),
