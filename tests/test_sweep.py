@@ -575,3 +575,39 @@ def test_chunk_task_is_plain_data(small: Scenario) -> None:
         1,
     )
     assert pickle.loads(pickle.dumps(task)).config_json == cfg
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def test_feasibility_figure_keeps_infeasible_marks_of_each_u_bar_apart() -> None:
+    import matplotlib.pyplot as plt
+
+    from ptirl.plotting import plot_entry_histograms, plot_feasibility
+
+    r = np.array([0.55, 1.02, 1.48])
+    curves = {
+        f"ū = {b:g}": (r, np.array([2.0, 3.0, np.nan]), np.array([1.8, 2.7, 5.0]),
+                       np.array([2.0, 3.0, 6.0]))
+        for b in (8.0, 6.0)
+    }  # fmt: skip
+    fig = plot_feasibility(curves, fraction=0.95)
+    ax = fig.axes[0]
+    marks = [ln for ln in ax.get_lines() if ln.get_marker() == "x"]
+    assert len(marks) == 2
+    xs = [float(m.get_xdata()[0]) for m in marks]
+    assert xs[0] != xs[1]  # nudged apart, not drawn on top of each other
+    assert all(abs(x - 1.48) < 0.05 for x in xs)
+    assert all(float(m.get_ydata()[0]) == 6.0 for m in marks)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "ū = 8: none met up to 6 s" in labels
+    # each mark has the colour of its curve
+    colours = [ln.get_color() for ln in ax.get_lines() if ln.get_marker() == "o"]
+    assert len(colours) == 2
+    assert [m.get_color() for m in marks] == colours
+    plt.close(fig)
+    # run counts are whole numbers on the histogram axis
+    fig = plot_entry_histograms({"T_p = 2.2": np.array([0.5, 0.9, 1.2, np.nan])})
+    ticks = fig.axes[0].get_yticks()
+    assert np.all(ticks == np.round(ticks))
+    plt.close(fig)

@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from ptirl.simulate import Trajectory
 
@@ -339,6 +340,7 @@ def plot_entry_histograms(entry_over_deadline: dict[str, np.ndarray], *, bins: i
     ax.axvline(1.0, color="k", ls="--", lw=0.8, label="$T_p$")
     ax.set_xlabel(r"entry time into $\|x\| \leq r_x$ / $T_p$")
     ax.set_ylabel("runs")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend(fontsize=7)
     return fig
 
@@ -356,6 +358,7 @@ def plot_peak_u_histograms(
         ax.axvline(b, color="tab:red", ls=":", lw=1.0, label=rf"$\bar u$ = {b:g}")
     ax.set_xlabel(r"peak $|u_j|$ over the run")
     ax.set_ylabel("runs")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend(fontsize=7)
     return fig
 
@@ -392,13 +395,26 @@ def plot_feasibility(
     bisection bracket (drawn as error bars).
     """
     fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
-    for label, (r, t, lo, hi) in curves.items():
+    n = max(len(curves), 1)
+    for i, (label, (r, t, lo, hi)) in enumerate(curves.items()):
         r, t, lo, hi = (np.asarray(a, dtype=float) for a in (r, t, lo, hi))
         err = np.vstack([np.clip(t - lo, 0, None), np.clip(hi - t, 0, None)])
         ok = np.isfinite(t)
-        ax.errorbar(r[ok], t[ok], yerr=err[:, ok], fmt="o-", capsize=3, label=label)
+        (line, *_) = ax.errorbar(r[ok], t[ok], yerr=err[:, ok], fmt="o-", capsize=3, label=label)
         if np.any(~ok):
-            ax.plot(r[~ok], hi[~ok], "x", color="k", label=f"{label}: infeasible up to")
+            # in this curve's colour, nudged sideways so that several ū stay apart
+            span = float(np.ptp(r)) if r.size > 1 else 1.0
+            shift = (i - (n - 1) / 2) * 0.012 * max(span, 0.1)
+            tops = ", ".join(f"{v:g}" for v in sorted(set(hi[~ok].tolist())))
+            ax.plot(
+                r[~ok] + shift,
+                hi[~ok],
+                "x",
+                ms=8,
+                mew=1.5,
+                color=line.get_color(),
+                label=f"{label}: none met up to {tops} s",
+            )
     ax.set_xlabel(r"$\|x_0\|$")
     ax.set_ylabel(r"$T_{p,\min}$ [s]")
     ax.set_title(f"smallest deadline met by {100 * fraction:g} % of the runs", fontsize=9)
