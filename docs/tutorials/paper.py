@@ -8,8 +8,8 @@ goes through the Python API, so that every number is at hand.
 
 To keep the documentation build short, this script shortens the data protocol that runs
 before the online learning (banks of 200 windows instead of 600, 2 + 1 policy-iteration
-rounds instead of 3 + 3). The full default protocol is ``ptirl run paper-tp2.2`` (about two
-minutes on two cores); its numbers are on the page *Measured results*, and they differ from
+rounds instead of 3 + 3). The full default protocol is ``ptirl run paper-tp2.2`` (well under a
+minute on two cores); its numbers are on the page *Measured results*, and they differ from
 these. This is one scenario of the paper, not the whole of it (both deadlines, the five
 initial conditions, the two baselines, the figures): the end of the output says whether
 this version of ptirl has a command for that.
