@@ -43,6 +43,7 @@ from ptirl.experiments.sweep import (
     SignalFamilySpec,
     SweepSpec,
     data_protocol,
+    load_sweep,
     run_sweep,
     sample_initial_states,
     sample_signal_params,
@@ -499,6 +500,19 @@ def test_cli_sweep_rejects_bad_input(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "\n" not in err
     assert main(["sweep", "paper-tp2.2", "--deadlines", "20", "--out", str(tmp_path / "o")]) == 2
     assert "horizon" in capsys.readouterr().err
+
+
+def test_method_flags_with_one_law_twice_get_distinct_labels() -> None:
+    from ptirl.cli._sweep import method_tables
+
+    tables = method_tables(["predefined_time", "gradient:100", "gradient:1000"])
+    spec = load_sweep("paper-tp2.2", {"methods": tables})
+    assert [m.label for m in spec.method_list] == [
+        "predefined_time",
+        "gradient:100",
+        "gradient:1000",
+    ]
+    assert [m.gain for m in spec.method_list] == [None, 100.0, 1000.0]
 
 
 def test_cli_method_flags_compare_laws(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

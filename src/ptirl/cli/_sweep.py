@@ -135,6 +135,17 @@ def parse_method(text: str) -> dict[str, Any]:
     return out
 
 
+def method_tables(texts: list[str]) -> list[dict[str, Any]]:
+    """``--method`` values → ``MethodSpec`` tables; a law given more than once (with
+    different gains) is labelled by its text, e.g. ``gradient:100``, so labels differ."""
+    tables = [parse_method(t) for t in texts]
+    laws = [t["law"] for t in tables]
+    for text, table in zip(texts, tables, strict=True):
+        if laws.count(table["law"]) > 1:
+            table["name"] = text.strip()
+    return tables
+
+
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     quick = args.quick
     out: dict[str, Any] = {
@@ -144,7 +155,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         "seed": args.seed,
         "protocol": args.protocol,
         "keep_trajectories": True if args.trajectories else None,
-        "methods": [parse_method(m) for m in args.methods] if args.methods else None,
+        "methods": method_tables(args.methods) if args.methods else None,
     }
     radii = args.radii or (QUICK["radii"] if quick else None)
     if radii:
