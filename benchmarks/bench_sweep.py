@@ -48,11 +48,13 @@ import ptirl.learner.critic as critic_module
 from ptirl.experiments import runner as R
 from ptirl.experiments.batch import (
     BatchSimulator,
+    ChunkTask,
     DataInputs,
     LocalExecutor,
     RunInputs,
     SimulatorConfig,
     _controller,
+    _loss_terms_fast,
 )
 from ptirl.experiments.protocol import build_stack
 from ptirl.experiments.scenario import BUILTIN
@@ -224,8 +226,6 @@ def ceiling(env: dict[str, Any], size: int, seconds: float, repeat: int) -> dict
     exps = (float(sc.design.gamma1), float(sc.design.gamma2))
 
     def one_iteration(w: Any) -> Any:
-        from ptirl.experiments.batch import _loss_terms_fast
-
         e = jnp.concatenate([w @ stack.T, jnp.sum(online * w, -1, keepdims=True)], -1) + target
         val, g_e, c_e = _loss_terms_fast(e, exps)
         grad = g_e[:, :-1] @ stack + g_e[:, -1:] * online + inv * (w - W_FIXED)
@@ -247,8 +247,6 @@ def machine_throughput(
 ) -> dict[str, Any]:
     """Batched throughput with ``workers`` chunks of ``size`` running at once (threads, as
     ``ptirl sweep --workers``): what the whole machine does, not one core."""
-    from ptirl.experiments.batch import ChunkTask
-
     sc = env["sc"]
     n_steps = round(seconds / sc.simulation.dt)
     cfg = SimulatorConfig(scenario=sc, n_steps=n_steps).model_dump_json()

@@ -51,41 +51,15 @@ from ptirl.experiments.sweep import (
 from ptirl.learner import PredefinedTimeCritic, ReplayStack, prox_step
 from ptirl.signals import DecayingMultiSine, PaperAttack, PaperDisturbance
 from ptirl.simulate import simulate
+from test_cli_run import SMALL as RUN_SMALL
 
 # The small Vamvoudakis–Lewis scenario of tests/test_cli_run.py, with λx from the design
 # (so the traced λx matters) and a terminal radius the short runs can reach.
-SMALL = """
-name = "vl-small"
-[plant]
-model = "vamvoudakis-lewis"
-[signals]
-attack = "zero"
-disturbance = "zero"
-[game]
-Qx = [1.0, 1.0]
-R = [1.0]
-T = [1.0]
-S = [1.0]
-gamma_a = 1e6
-gamma_d = 1e6
-u_bar = [1000.0]
-lambda_x = "design"
-[design]
-deadline = 1.0
-stack_size = 20
-[learner]
-warm_start = "none"
-policy_iterations = 0
-bank_windows = 60
-bank_radius = 1.0
-probe_amplitude = 0.003
-initial_weights = [0.3, 0.0, 1.5]
-[simulation]
-x0 = [0.5, -0.5]
-horizon = 1.0
-omega_radius = 10.0
-r_x = 0.3
-"""
+SMALL = RUN_SMALL.replace("lambda_x = 0.0", 'lambda_x = "design"').replace(
+    "omega_radius = 10.0\n", "omega_radius = 10.0\nr_x = 0.3\n"
+)
+assert 'lambda_x = "design"' in SMALL  # the replacements found their lines
+assert "r_x = 0.3" in SMALL
 
 RTOL = 1e-9
 # The critic's damped-Newton solve stops when a step is below 1e-12 (1 + ‖W‖∞), and its

@@ -51,7 +51,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import ptirl._jax  # noqa: F401  (float64)
 
@@ -70,6 +70,9 @@ from ptirl.experiments.runner import (
 from ptirl.experiments.scenario import BUILTIN, Scenario
 from ptirl.learner import FixedTimeCritic, GradientCritic, PredefinedTimeCritic
 from ptirl.learner.critic import CriticLaw
+
+if TYPE_CHECKING:
+    from ptirl.results import ManifestStart
 
 __all__ = [
     "CLAIMS",
@@ -1854,7 +1857,11 @@ def reproduction_inputs(repro: Reproduction) -> dict[str, Any]:
 
 
 def write_reproduction(
-    repro: Reproduction, out: Path, *, force: bool = False, started: Any = None
+    repro: Reproduction,
+    out: Path,
+    *,
+    force: bool = False,
+    started: ManifestStart | None = None,
 ) -> dict[str, Any]:
     """Write the figures (PNG and PDF), ``report.json``, ``report.md`` and ``manifest.json``
     into ``out``.
@@ -1865,8 +1872,6 @@ def write_reproduction(
     Returns the report (``report.json``'s content). Raises ``ValueError`` if ``out`` exists
     and ``force`` is false.
     """
-    import dataclasses
-
     from ptirl import plotting
     from ptirl.results import ManifestStart, write_json, write_results
 
