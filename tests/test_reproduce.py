@@ -44,6 +44,7 @@ FIGURES = (
     "methods_norms",
     "methods_controls",
     "sigma_min",
+    "references_norms",
 )
 
 
@@ -309,6 +310,22 @@ def test_quick_runs_respect_the_bound_and_cover_the_table(
         assert "critic" in c
         assert "estimates" in c
         assert c["estimates"]["eps_Hm"] >= 0.0
+
+
+@pytest.mark.slow
+def test_quick_report_shows_the_model_based_references(
+    quick_run: tuple[Path, dict[str, Any], str],
+) -> None:
+    _, report, md = quick_run
+    refs = {r["objective"]: r for r in report["references"]}
+    assert set(refs) == {"terminal", "cost"}
+    # the open-loop optimum of ‖x(2.2)‖ converges within the quick iteration budget and shows
+    # that the deadline is physically feasible with |u| < ū
+    assert refs["terminal"]["state_norm_at_2.2"] < report["settings"]["r_x"]
+    for r in refs.values():
+        assert 0.0 < r["max_abs_u"] < 8.0
+        assert r["objective_value"] >= 0.0
+    assert "## What the deadline allows (model-based references, not learners)" in md
 
 
 @pytest.mark.slow

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Protocol
 
 import matplotlib
 
@@ -127,6 +128,19 @@ def save_run_figures(
 
 #: A panel of a comparison figure: (title, deadline T_p, [(curve label, trajectory), ...]).
 ComparisonPanel = tuple[str, float, Sequence[tuple[str, Trajectory]]]
+
+
+class NormCurve(Protocol):
+    """Anything with sample times ``t`` and ``state_norm`` (a run, a model-based reference)."""
+
+    @property
+    def t(self) -> np.ndarray: ...
+
+    @property
+    def state_norm(self) -> np.ndarray: ...
+
+
+NormPanel = tuple[str, float, Sequence[tuple[str, NormCurve]]]
 
 
 def save_figure(fig: Figure, out: Path, stem: str) -> list[str]:
@@ -254,8 +268,13 @@ def plot_exogenous(traj: Trajectory, deadlines: Sequence[float]) -> Figure:
     return fig
 
 
-def plot_norm_comparison(panels: Sequence[ComparisonPanel], *, r_x: float) -> Figure:
-    """‖x‖ on a log scale, several curves per panel, with ``r_x`` and ``T_p`` marked."""
+def plot_norm_comparison(
+    panels: Sequence[NormPanel], *, r_x: float, ymin: float | None = None
+) -> Figure:
+    """‖x‖ on a log scale, several curves per panel, with ``r_x`` and ``T_p`` marked.
+
+    ``ymin``: lower end of the axis (curves that go below it leave the plot there).
+    """
     fig, axes = plt.subplots(
         1, len(panels), figsize=(5 * len(panels), 3.8), squeeze=False, constrained_layout=True
     )
@@ -266,6 +285,8 @@ def plot_norm_comparison(panels: Sequence[ComparisonPanel], *, r_x: float) -> Fi
             ax.semilogy(traj.t[sel], np.maximum(traj.state_norm[sel], 1e-12), lw=0.9, label=label)
         ax.axhline(r_x, color="tab:red", ls=":", label=f"$r_x$ = {r_x:g}")
         _mark_deadline(ax, deadline)
+        if ymin is not None:
+            ax.set_ylim(bottom=ymin)
         ax.set_title(title)
         ax.set_xlabel("time [s]")
         ax.set_ylabel(r"$\|x\|$ [state units]")

@@ -1,0 +1,111 @@
+"""Research (not shipped): quadratic critic + sliding-variable cone terms for claim 3.
+
+The basis of the built-in scenario is swapped for 10 quadratic monomials plus
+``PowerBasis`` terms of the sliding variables ``s_i = v_i + c q_i`` (``c`` from the deadline:
+``ln(‖x0‖/r_x)/T_X`` unless ``--slope``), optionally the full norm; ``--relative`` weights the
+bank windows by ``1/max(|c_i|, floor)`` (relative Bellman error), ``--logfrac`` draws that share
+of the bank starts at log-uniform radii. ``--learn-from 100`` freezes the policy after the
+offline rounds. Results of the session that wrote it: docs/results.md, "Is claim 3 reachable".
+
+    python research/claim3_sliding.py --learn-from 100 --relative 0.05 --logfrac 0.5 --full
+"""
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from ptirl.basis import ConcatBasis, PolynomialBasis, PowerBasis
+from ptirl.experiments import runner
+from ptirl.experiments.scenario import BUILTIN, Scenario
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--deadline", type=float, default=2.2)
+ap.add_argument("--slope", type=float, default=None, help="default: ln(R/r_x)/T_X")
+ap.add_argument("--eps", type=float, default=0.03)
+ap.add_argument("--powers", type=float, nargs="+", default=[1.0])
+ap.add_argument("--full", action="store_true", help="also the full sliding norm")
+ap.add_argument("--pi", type=int, default=3)
+ap.add_argument("--ws", type=int, default=3)
+ap.add_argument("--seed", type=int, default=0)
+ap.add_argument("--probe", type=float, default=0.5)
+ap.add_argument("--radius", type=float, default=2.0)
+ap.add_argument("--learn-from", type=float, default=0.0)
+ap.add_argument("--relative", type=float, default=0.0, help="floor of |c| in 1/|c| weights; 0: off")
+ap.add_argument("--logfrac", type=float, default=0.0, help="share of bank starts log-uniform in r")
+ap.add_argument("--rmin", type=float, default=0.01)
+args = ap.parse_args()
+
+from ptirl.experiments import protocol  # noqa: E402
+
+_sample = protocol.sample_ball
+
+
+def sample_ball(n, dim, radius, rng):
+    x = _sample(n, dim, radius, rng)
+    m = round(args.logfrac * n)
+    if m:
+        z = rng.standard_normal((m, dim))
+        z /= np.linalg.norm(z, axis=1, keepdims=True)
+        r = np.exp(rng.uniform(np.log(args.rmin), np.log(radius), size=(m, 1)))
+        x[:m] = z * r
+    return x
+
+
+protocol.sample_ball = sample_ball
+_select = protocol.select_informative
+
+
+def select_informative(omega, target, k):
+    if args.relative > 0:
+        import jax.numpy as jnp
+
+        scale = 1.0 / jnp.maximum(jnp.abs(target), args.relative)
+        scale = scale / jnp.median(scale)
+        omega = omega * scale[:, None]
+        target = target * scale
+    return _select(omega, target, k)
+
+
+protocol.select_informative = select_informative
+
+base = BUILTIN[f"paper-tp{args.deadline:g}"].model_dump()
+base["seed"] = args.seed
+base["learner"].update(
+    policy_iterations=args.pi,
+    warm_start_rounds=args.ws,
+    probe_amplitude=args.probe,
+    bank_radius=args.radius,
+    learn_from=args.learn_from,
+)
+sc = Scenario.model_validate(base)
+res = runner._design(sc.design)
+radius = float(np.linalg.norm(sc.simulation.x0))
+slope = args.slope if args.slope is not None else math.log(radius / sc.simulation.r_x) / res.T_X
+n = 4
+mats = []
+for i in range(2):
+    s_vec = np.zeros(n)
+    s_vec[2 + i] = 1.0
+    s_vec[i] = slope
+    mats.append(np.outer(s_vec, s_vec))
+if args.full:
+    mats.append(np.eye(n))
+extra = PowerBasis(tuple(mats), powers=tuple(args.powers), eps=args.eps, prefix="s")
+basis = ConcatBasis(PolynomialBasis(n, degrees=(2,)), extra)
+runner.build_basis = lambda sc_, n_state: basis
+print(f"T_X = {res.T_X:.3f}  slope = {slope:.3f}  N = {basis.size}")
+t0 = time.perf_counter()
+r = runner.run_scenario(sc)
+m = r.metrics
+print(
+    f"status={r.status} |x(Tp)|={m.get('state_norm_at_deadline')} entry={m.get('entry_time')} "
+    f"max|u|={m.get('max_abs_u')} smin={m.get('stack_sigma_min', None)} "
+    f"[{time.perf_counter() - t0:.0f} s]"
+)
+w0 = np.asarray(r.weights0) if hasattr(r, "weights0") else None
+traj = r.trajectory
+print("labels", basis.labels[-len(extra.labels) :])
+print("W(0)  extra", np.round(np.asarray(traj.weights[0])[-len(extra.labels) :], 3))
+print("W(end) extra", np.round(np.asarray(traj.weights[-1])[-len(extra.labels) :], 3))
