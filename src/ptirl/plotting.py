@@ -134,10 +134,14 @@ class NormCurve(Protocol):
     """Anything with sample times ``t`` and ``state_norm`` (a run, a model-based reference)."""
 
     @property
-    def t(self) -> np.ndarray: ...
+    def t(self) -> np.ndarray:
+        """Sample times [s], shape ``(n,)``."""
+        ...
 
     @property
-    def state_norm(self) -> np.ndarray: ...
+    def state_norm(self) -> np.ndarray:
+        """``‖x(t_j)‖`` at the sample times, shape ``(n,)``."""
+        ...
 
 
 NormPanel = tuple[str, float, Sequence[tuple[str, NormCurve]]]
