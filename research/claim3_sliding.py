@@ -26,6 +26,7 @@ ap.add_argument("--slope", type=float, default=None, help="default: ln(R/r_x)/T_
 ap.add_argument("--eps", type=float, default=0.03)
 ap.add_argument("--powers", type=float, nargs="+", default=[1.0])
 ap.add_argument("--full", action="store_true", help="also the full sliding norm")
+ap.add_argument("--qcones", action="store_true", help="also the position norms |q_i|")
 ap.add_argument("--pi", type=int, default=3)
 ap.add_argument("--ws", type=int, default=3)
 ap.add_argument("--seed", type=int, default=0)
@@ -35,6 +36,12 @@ ap.add_argument("--learn-from", type=float, default=0.0)
 ap.add_argument("--relative", type=float, default=0.0, help="floor of |c| in 1/|c| weights; 0: off")
 ap.add_argument("--logfrac", type=float, default=0.0, help="share of bank starts log-uniform in r")
 ap.add_argument("--rmin", type=float, default=0.01)
+ap.add_argument("--no-sliding", action="store_true", help="drop the sliding-variable terms")
+ap.add_argument(
+    "--onpolicy", type=float, default=0.0, help="share of PI bank starts on closed-loop paths"
+)
+ap.add_argument("--path-time", type=float, default=3.0, help="length of those paths [s]")
+ap.add_argument("--pi-k", type=int, default=0, help="stack size of the PI rounds (0: k)")
 args = ap.parse_args()
 
 from ptirl.experiments import protocol  # noqa: E402
@@ -70,6 +77,48 @@ def select_informative(omega, target, k):
 
 protocol.select_informative = select_informative
 
+_build_stack = protocol.build_stack
+
+
+def build_stack(plant, controller, weights, *, k, n_windows, radius, rng):
+    """PI rounds only (runner keeps its own reference): on-policy starts, bigger stacks."""
+    import dataclasses
+
+    import jax
+    import jax.numpy as jnp
+
+    from ptirl.signals import ZeroSignal
+    from ptirl.simulate import make_simulator
+
+    k_eff = args.pi_k or k
+    m = round(args.onpolicy * n_windows)
+    if not m:
+        return _build_stack(
+            plant, controller, weights, k=k_eff, n_windows=n_windows, radius=radius, rng=rng
+        )
+    frozen = dataclasses.replace(controller, critic=None, recording="none", probe=None)
+    n_steps = round(args.path_time / controller.dt)
+    run = make_simulator(
+        plant,
+        frozen,
+        attack=ZeroSignal(plant.n_input),
+        disturbance=ZeroSignal(plant.n_disturbance),
+        n_steps=n_steps,
+    )
+    starts = _sample(40, plant.n_state, radius, rng)
+    state0 = frozen.init(jnp.asarray(weights), k=1)
+    paths = np.asarray(jax.jit(jax.vmap(lambda x0: run(x0, state0)[1].x))(jnp.asarray(starts)))
+    pick_p = rng.integers(0, paths.shape[0], size=m)
+    pick_t = rng.integers(0, n_steps, size=m)
+    x_path = paths[pick_p, pick_t]
+    ok = np.linalg.norm(x_path, axis=1) < radius
+    x0s = np.concatenate([x_path[ok], sample_ball(n_windows - int(ok.sum()), 4, radius, rng)])
+    omega, target = protocol.collect_bank(plant, controller, weights, x0s)
+    return select_informative(omega, target, k_eff)
+
+
+protocol.build_stack = build_stack
+
 base = BUILTIN[f"paper-tp{args.deadline:g}"].model_dump()
 base["seed"] = args.seed
 base["learner"].update(
@@ -85,11 +134,16 @@ radius = float(np.linalg.norm(sc.simulation.x0))
 slope = args.slope if args.slope is not None else math.log(radius / sc.simulation.r_x) / res.T_X
 n = 4
 mats = []
-for i in range(2):
+for i in range(0 if args.no_sliding else 2):
     s_vec = np.zeros(n)
     s_vec[2 + i] = 1.0
     s_vec[i] = slope
     mats.append(np.outer(s_vec, s_vec))
+if args.qcones:
+    for i in range(2):
+        e = np.zeros(n)
+        e[i] = 1.0
+        mats.append(np.outer(e, e))
 if args.full:
     mats.append(np.eye(n))
 extra = PowerBasis(tuple(mats), powers=tuple(args.powers), eps=args.eps, prefix="s")

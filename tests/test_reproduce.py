@@ -317,12 +317,22 @@ def test_quick_report_shows_the_model_based_references(
     quick_run: tuple[Path, dict[str, Any], str],
 ) -> None:
     _, report, md = quick_run
-    refs = {r["objective"]: r for r in report["references"]}
-    assert set(refs) == {"terminal", "cost"}
+    rows = report["references"]
+    assert [r["objective"] for r in rows] == [
+        "terminal",
+        "cost",
+        "policy-cost",
+        "policy-cost",
+        "learned-policy-cost",
+        "learned-policy-cost",
+    ]
+    # the critic's basis, + 2 norms; the learned policies of both protocols
+    assert [r["basis_size"] for r in rows[2:]] == [10, 12, 10, 10]
     # the open-loop optimum of ‖x(2.2)‖ converges within the quick iteration budget and shows
     # that the deadline is physically feasible with |u| < ū
-    assert refs["terminal"]["state_norm_at_2.2"] < report["settings"]["r_x"]
-    for r in refs.values():
+    assert rows[0]["converged"]
+    assert rows[0]["state_norm_at_2.2"] < report["settings"]["r_x"]
+    for r in rows:
         assert 0.0 < r["max_abs_u"] < 8.0
         assert r["objective_value"] >= 0.0
     assert "## What the deadline allows (model-based references, not learners)" in md

@@ -15,6 +15,13 @@ integrated by classical RK4 with ``substeps`` steps per hold:
     the attack and disturbance acting as the known signals (they are not players here): the
     trajectory the game's own running cost asks for.
 
+A third reference asks what the critic's *policy class* allows: :func:`best_policy_weights`
+optimises the weights ``W`` of a basis directly, so that the saddle policy
+``u = −ū tanh(½R⁻¹Ū⁻¹ gᵀ∇φᵀW)`` (the only policy a critic of that basis can produce) minimises
+the same cost in closed loop. A learner that converged to the best weights of its basis would
+do this well; one that does worse is limited by learning, one that cannot do better by the
+basis.
+
 The gradient comes from ``jax.value_and_grad`` through the RK4 scan, the optimiser is SciPy's
 L-BFGS-B. The problems are non-convex; L-BFGS-B finds a local optimum, which is an *upper
 bound* on the best achievable ``‖x(T_p)‖`` (and on ``J*``): enough to show that a claim is
@@ -39,13 +46,44 @@ from ptirl._checks import check_int, check_positive
 from ptirl.game import Game, control_penalty, state_penalty
 from ptirl.plants.base import ControlAffinePlant
 
-__all__ = ["OptimalInput", "optimal_input"]
+__all__ = [
+    "BestPolicy",
+    "OptimalInput",
+    "PolicyRun",
+    "best_policy_weights",
+    "evaluate_policy",
+    "lqr_weights",
+    "optimal_input",
+]
 
 Objective = Literal["terminal", "cost"]
 
 
+class _Path:
+    """Norms of a sampled path: ``t`` (samples), ``x`` (one row per sample), ``u``."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+
+    def state_norm_at(self, time_s: float) -> float:
+        """``‖x(time_s)‖`` at the nearest sample."""
+        i = int(np.argmin(np.abs(self.t - time_s)))
+        return float(np.linalg.norm(self.x[i]))
+
+    @property
+    def state_norm(self) -> np.ndarray:
+        """``‖x(t_j)‖`` at the samples."""
+        return np.asarray(np.linalg.norm(self.x, axis=1))
+
+    @property
+    def max_abs_u(self) -> float:
+        """``max_{j,l} |u_{j,l}|``."""
+        return float(np.max(np.abs(self.u)))
+
+
 @dataclass(frozen=True)
-class OptimalInput:
+class OptimalInput(_Path):
     """The result of :func:`optimal_input`: the input, its trajectory and the optimiser's report.
 
     ``t`` and ``x`` are on the RK4 grid (``len(t) = n_holds · substeps + 1``); ``u`` holds one
@@ -63,20 +101,15 @@ class OptimalInput:
     message: str
     wall_time_s: float
 
-    def state_norm_at(self, time_s: float) -> float:
-        """``‖x(time_s)‖`` at the nearest grid time."""
-        i = int(np.argmin(np.abs(self.t - time_s)))
-        return float(np.linalg.norm(self.x[i]))
 
-    @property
-    def state_norm(self) -> np.ndarray:
-        """``‖x(t_j)‖`` on the RK4 grid."""
-        return np.asarray(np.linalg.norm(self.x, axis=1))
-
-    @property
-    def max_abs_u(self) -> float:
-        """``max_{k,l} |u_{k,l}|``."""
-        return float(np.max(np.abs(self.u)))
+def _rk4(
+    rhs: Callable[[jax.Array, jax.Array], jax.Array], x: jax.Array, t: jax.Array, h: float
+) -> jax.Array:
+    k1 = rhs(x, t)
+    k2 = rhs(x + 0.5 * h * k1, t + 0.5 * h)
+    k3 = rhs(x + 0.5 * h * k2, t + 0.5 * h)
+    k4 = rhs(x + h * k3, t + h)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 def _rk4_program(
@@ -100,11 +133,7 @@ def _rk4_program(
 
     def sub(carry: tuple[jax.Array, jax.Array, jax.Array], u: jax.Array) -> Any:
         x, t, acc = carry
-        k1 = rhs(x, u, t)
-        k2 = rhs(x + 0.5 * h * k1, u, t + 0.5 * h)
-        k3 = rhs(x + 0.5 * h * k2, u, t + 0.5 * h)
-        k4 = rhs(x + h * k3, u, t + h)
-        x_new = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        x_new = _rk4(lambda z, tau: rhs(z, u, tau), x, t, h)
         # trapezoidal rule for the running cost on the same grid
         acc = acc + 0.5 * h * (cost_rate(x, u) + cost_rate(x_new, u))
         return (x_new, t + h, acc), x_new
@@ -205,6 +234,205 @@ def optimal_input(
         x=xs_np,
         u=np.asarray(ub * jnp.tanh(v)),
         objective_value=value,
+        iterations=int(sol.nit),
+        converged=bool(sol.success),
+        message=str(sol.message),
+        wall_time_s=wall,
+    )
+
+
+@dataclass(frozen=True)
+class PolicyRun(_Path):
+    """The saddle policy of critic weights in closed loop (:func:`evaluate_policy`).
+
+    ``t``, ``x`` and ``u`` are the closed loop from the first initial state over the horizon
+    (``x`` on the samples, ``u`` held per step); ``objective_value`` is the mean cost
+    ``∫_0^H [Q(x) + U(u)] dt`` over the initial states.
+    """
+
+    weights: np.ndarray
+    horizon: float
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    objective_value: float
+
+
+@dataclass(frozen=True)
+class BestPolicy(PolicyRun):
+    """The result of :func:`best_policy_weights`: a :class:`PolicyRun` at the optimised weights,
+    with the start (``start_weights``, ``start_objective``) and the optimiser's report."""
+
+    start_weights: np.ndarray
+    start_objective: float
+    iterations: int
+    converged: bool
+    message: str
+    wall_time_s: float
+
+
+def lqr_weights(
+    plant: ControlAffinePlant,
+    basis: Any,
+    game: Game,
+    *,
+    radius: float = 1.0,
+    n_points: int = 2000,
+    seed: int = 0,
+) -> np.ndarray:
+    """Weights whose ``Wᵀφ`` fits the LQR value ``xᵀPx`` of the linearisation at 0.
+
+    ``P`` solves the Riccati equation of ``(A, B) = plant.linearization()`` with ``Qx`` and
+    ``R = diag(r)`` (SciPy); the fit is least squares on ``n_points`` states uniform in the
+    ball of ``radius``. A model-based, basis-independent start for :func:`best_policy_weights`.
+    """
+    import scipy.linalg
+
+    A, B = plant.linearization()
+    P = scipy.linalg.solve_continuous_are(A, B, np.asarray(game.Qx), np.diag(np.asarray(game.r)))
+    rng = np.random.default_rng(seed)
+    z = rng.standard_normal((n_points, plant.n_state))
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    X = z * radius * rng.uniform(size=(n_points, 1)) ** (1.0 / plant.n_state)
+    Phi = np.asarray(basis(X))
+    target = np.einsum("ij,jk,ik->i", X, P, X)
+    return np.asarray(np.linalg.lstsq(Phi, target, rcond=None)[0], dtype=np.float64)
+
+
+def _policy_program(
+    plant: ControlAffinePlant,
+    basis: Any,
+    game: Game,
+    attack: Callable[[Any], jax.Array],
+    disturbance: Callable[[Any], jax.Array],
+    horizon: float,
+    dt: float,
+) -> tuple[int, Callable[[jax.Array, jax.Array], tuple[jax.Array, jax.Array, jax.Array]]]:
+    """``(n_steps, closed_loop)``: ``closed_loop(W, x0) -> (x, u, ∫ Q + U dt)``, checked."""
+    from ptirl.game import saddle_policies
+
+    check_positive("horizon", horizon)
+    check_positive("dt", dt)
+    if basis.n_state != plant.n_state:
+        raise ValueError(f"the basis is on {basis.n_state} states; the plant has {plant.n_state}")
+    n_steps = round(horizon / dt)
+    if n_steps < 1 or not math.isclose(n_steps * dt, horizon, rel_tol=1e-9):
+        raise ValueError(f"horizon = {horizon:g} s is not a whole number of dt = {dt:g} s steps")
+
+    def policy(w: jax.Array, x: jax.Array) -> jax.Array:
+        grad_v = basis.jacobian(x).T @ w
+        return saddle_policies(grad_v, plant.input_map(x), plant.disturbance_map(x), game).u
+
+    def closed_loop(w: jax.Array, x0: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        def step(carry: tuple[jax.Array, jax.Array], _: Any) -> Any:
+            x, t = carry
+            u = policy(w, x)
+            rate = state_penalty(x, game) + control_penalty(u, game)
+            x_new = _rk4(
+                lambda z, tau: plant.dynamics(z, u, attack(tau), disturbance(tau)), x, t, dt
+            )
+            return (x_new, t + dt), (x_new, u, rate)
+
+        _, (xs, us, rates) = jax.lax.scan(step, (x0, jnp.zeros(())), None, length=n_steps)
+        return jnp.concatenate([x0[None], xs]), us, jnp.sum(rates) * dt
+
+    return n_steps, closed_loop
+
+
+def _starts(x0s: Any, n_state: int) -> jax.Array:
+    X0 = jnp.atleast_2d(jnp.asarray(x0s, dtype=jnp.float64))
+    if X0.ndim != 2 or X0.shape[1] != n_state:
+        raise ValueError(f"x0s has shape {X0.shape}; expected (n_starts, {n_state})")
+    return X0
+
+
+def evaluate_policy(
+    plant: ControlAffinePlant,
+    basis: Any,
+    game: Game,
+    x0s: Any,
+    weights: Any,
+    *,
+    attack: Callable[[Any], jax.Array],
+    disturbance: Callable[[Any], jax.Array],
+    horizon: float,
+    dt: float = 2e-3,
+) -> PolicyRun:
+    """The closed loop of the saddle policy of ``weights`` and its mean cost over ``x0s``.
+
+    The same closed loop and cost as :func:`best_policy_weights`, at given weights (e.g. the
+    learned ones), so their costs compare on one problem. Uses f.
+    """
+    n_steps, closed_loop = _policy_program(plant, basis, game, attack, disturbance, horizon, dt)
+    X0 = _starts(x0s, plant.n_state)
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (basis.size,):
+        raise ValueError(f"weights has shape {w.shape}; the basis has {basis.size}")
+    run = jax.jit(jax.vmap(closed_loop, in_axes=(None, 0)))
+    xs, us, costs = run(jnp.asarray(w), X0)
+    return PolicyRun(
+        weights=w,
+        horizon=float(horizon),
+        t=np.arange(n_steps + 1) * dt,
+        x=np.asarray(xs[0]),
+        u=np.asarray(us[0]),
+        objective_value=float(jnp.mean(costs)),
+    )
+
+
+def best_policy_weights(
+    plant: ControlAffinePlant,
+    basis: Any,
+    game: Game,
+    x0s: Any,
+    *,
+    attack: Callable[[Any], jax.Array],
+    disturbance: Callable[[Any], jax.Array],
+    horizon: float,
+    dt: float = 2e-3,
+    weights0: Any = None,
+    maxiter: int = 300,
+) -> BestPolicy:
+    """Critic weights whose saddle policy minimises the game's cost in closed loop.
+
+    Minimises the mean over the rows of ``x0s`` of ``∫_0^H [Q(x) + U(u)] dt`` for
+    ``u = saddle_policies(∇φ(x)ᵀW, g(x), k(x), game).u`` held over each step of ``dt``, RK4,
+    the attack and disturbance acting as the given signals. Starts at ``weights0`` (default
+    :func:`lqr_weights`). Uses f: a reference for what the basis allows, not a learner.
+    """
+    check_int("maxiter", maxiter, low=1)
+    n_steps, closed_loop = _policy_program(plant, basis, game, attack, disturbance, horizon, dt)
+    X0 = _starts(x0s, plant.n_state)
+    w_start = lqr_weights(plant, basis, game) if weights0 is None else np.asarray(weights0, float)
+    if w_start.shape != (basis.size,):
+        raise ValueError(f"weights0 has shape {w_start.shape}; the basis has {basis.size}")
+
+    def loss(w: jax.Array) -> jax.Array:
+        return jnp.mean(jax.vmap(lambda x0: closed_loop(w, x0)[2])(X0))
+
+    value_and_grad = jax.jit(jax.value_and_grad(loss))
+
+    def fun(flat: np.ndarray) -> tuple[float, np.ndarray]:
+        val, grad = value_and_grad(jnp.asarray(flat))
+        return float(val), np.asarray(grad, dtype=np.float64)
+
+    start_value = fun(w_start)[0]
+    t0 = time.perf_counter()
+    sol = scipy.optimize.minimize(
+        fun, w_start, jac=True, method="L-BFGS-B", options={"maxiter": maxiter}
+    )
+    wall = time.perf_counter() - t0
+    w_best = np.asarray(sol.x, dtype=np.float64)
+    xs, us, _ = jax.jit(closed_loop)(jnp.asarray(w_best), X0[0])
+    return BestPolicy(
+        weights=w_best,
+        start_weights=w_start,
+        horizon=float(horizon),
+        t=np.arange(n_steps + 1) * dt,
+        x=np.asarray(xs),
+        u=np.asarray(us),
+        objective_value=float(sol.fun),
+        start_objective=float(start_value),
         iterations=int(sol.nit),
         converged=bool(sol.success),
         message=str(sol.message),

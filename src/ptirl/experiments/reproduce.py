@@ -60,8 +60,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ptirl.basis import ConcatBasis, PowerBasis
 from ptirl.design import DesignResult, ResidualConstants, certify, mismatch_coefficients
-from ptirl.experiments.references import optimal_input
+from ptirl.experiments.references import (
+    BestPolicy,
+    OptimalInput,
+    best_policy_weights,
+    evaluate_policy,
+    optimal_input,
+)
 from ptirl.experiments.runner import (
     PreparedScenario,
     RunResult,
@@ -135,11 +142,14 @@ METHODS: dict[str, str] = {
 }
 
 #: The model-based references of the report (:mod:`ptirl.experiments.references`), nominal
-#: x0 at T_p = 2.2 s: name -> keyword arguments of :func:`optimal_input`. The cost-optimal
-#: problem runs 4 s so that it does not end at the deadline; 400 L-BFGS-B iterations take it
-#: to within 0.01 % of the 3000-iteration value of J (92.29 against 92.20, measured).
+#: x0 at T_p = 2.2 s, in report order: name -> ``kind`` ("open-loop": :func:`optimal_input`;
+#: "policy": :func:`best_policy_weights` on the critic's basis, plus the norms of
+#: :data:`REFERENCE_POWERS` where ``extra``) and keyword arguments. The cost problems run 4 s
+#: so that they do not end at the deadline. Open-loop cost, measured: 400 L-BFGS-B iterations
+#: give J = 92.29 against 92.20 after 3000, and RK4 at 10 ms against 5 ms changes J by 0.01 %.
 REFERENCES: dict[str, dict[str, Any]] = {
     "open-loop optimum of ‖x(2.2)‖": {
+        "kind": "open-loop",
         "objective": "terminal",
         "horizon": 2.2,
         "hold": 0.01,
@@ -147,15 +157,43 @@ REFERENCES: dict[str, dict[str, Any]] = {
         "maxiter": 3000,
     },
     "open-loop optimum of the game's cost (design λx)": {
+        "kind": "open-loop",
         "objective": "cost",
         "horizon": 4.0,
         "hold": 0.02,
-        "substeps": 4,
+        "substeps": 2,
         "maxiter": 400,
     },
+    "best policy of the critic's basis for the game's cost": {
+        "kind": "policy",
+        "extra": False,
+        "horizon": 4.0,
+        "dt": 2e-3,
+        "maxiter": 300,
+    },
+    "best policy of quadratic + ‖x‖ + ‖x‖^1.5 critics for the game's cost": {
+        "kind": "policy",
+        "extra": True,
+        "horizon": 4.0,
+        "dt": 2e-3,
+        "maxiter": 300,
+    },
 }
+#: The order in which they are submitted to the workers: longest first, so that the short
+#: ones fill in at the end.
+REFERENCES_LONGEST_FIRST = (
+    "best policy of quadratic + ‖x‖ + ‖x‖^1.5 critics for the game's cost",
+    "open-loop optimum of the game's cost (design λx)",
+    "best policy of the critic's basis for the game's cost",
+    "open-loop optimum of ‖x(2.2)‖",
+)
+#: The richer basis of the second policy reference: the critic's basis plus the smoothed
+#: norms ``(‖x‖² + ε²)^{p/2} − ε^p`` (``PowerBasis``), the shapes V* has near 0 (SPEC §3).
+REFERENCE_POWERS = (1.0, 1.5)
+REFERENCE_POWER_EPS = 0.03
 #: ``--quick``: fewer iterations (a smoke test of the path, not the numbers).
 QUICK_REFERENCE_MAXITER = 60
+QUICK_POLICY_MAXITER = 15
 
 #: Relative tolerance of the critic settling time: ``‖W(t) − W(end)‖ ≤ SETTLE_TOL ‖W(end)‖``.
 SETTLE_TOL = 1e-3
@@ -1229,25 +1267,51 @@ def _reference_task(name: str, quick: bool, progress: Progress | None = None) ->
     sc = scenario_for(2.2, HEADLINE_PROTOCOL, quick=quick)
     built = _build(sc)
     r_x = sc.simulation.r_x
-    kw = (
-        dict(REFERENCES[name], maxiter=QUICK_REFERENCE_MAXITER) if quick else dict(REFERENCES[name])
-    )
-    say(f"reference: {name} (model-based, L-BFGS-B, at most {kw['maxiter']} iterations)")
-    ref = optimal_input(
-        built.plant,
-        sc.simulation.x0,
-        u_bar=np.asarray(sc.game.u_bar, dtype=float),
-        attack=built.attack,
-        disturbance=built.disturbance,
-        game=built.game,
-        **kw,
-    )
-    entry = entry_time(ref.t, ref.state_norm, r_x) if kw["objective"] == "cost" else None
+    spec = dict(REFERENCES[name])
+    kind = spec.pop("kind")
+    if quick:
+        spec["maxiter"] = QUICK_REFERENCE_MAXITER if kind == "open-loop" else QUICK_POLICY_MAXITER
+    say(f"reference: {name} (model-based, L-BFGS-B, at most {spec['maxiter']} iterations)")
+    ref: OptimalInput | BestPolicy
+    if kind == "open-loop":
+        ref = optimal_input(
+            built.plant,
+            sc.simulation.x0,
+            u_bar=np.asarray(sc.game.u_bar, dtype=float),
+            attack=built.attack,
+            disturbance=built.disturbance,
+            game=built.game,
+            **spec,
+        )
+        objective, step = spec["objective"], spec["hold"]
+        basis_size = None
+    else:
+        basis = built.basis
+        if spec.pop("extra"):
+            power = PowerBasis(
+                (np.eye(built.plant.n_state),),
+                powers=REFERENCE_POWERS,
+                eps=REFERENCE_POWER_EPS,
+                prefix="norm",
+            )
+            basis = ConcatBasis(basis, power)
+        ref = best_policy_weights(
+            built.plant,
+            basis,
+            built.game,
+            [sc.simulation.x0],
+            attack=built.attack,
+            disturbance=built.disturbance,
+            **spec,
+        )
+        objective, step, basis_size = "policy-cost", spec["dt"], basis.size
+    entry = entry_time(ref.t, ref.state_norm, r_x) if objective != "terminal" else None
     row = {
         "name": name,
-        "objective": kw["objective"],
+        "objective": objective,
         "horizon": ref.horizon,
-        "hold": kw["hold"],
+        "hold": step,
+        "basis_size": basis_size,
         "state_norm_at_2.2": ref.state_norm_at(2.2),
         "entry_time": entry,
         "max_abs_u": ref.max_abs_u,
@@ -1259,10 +1323,54 @@ def _reference_task(name: str, quick: bool, progress: Progress | None = None) ->
     }
     say(
         f"reference: {name}: ‖x(2.2)‖ = {_num(row['state_norm_at_2.2'])}, max|u| "
-        f"{_num(row['max_abs_u'], '.4g')}, {ref.iterations} iterations, "
+        f"{_num(row['max_abs_u'], '.15g')}, {ref.iterations} iterations, "
         f"{ref.wall_time_s:.1f} s"
     )
     return {"row": row, "path": ref}
+
+
+def _learned_reference_rows(
+    weights: Mapping[str, Mapping[float, Mapping[str, Any]]], quick: bool
+) -> list[dict[str, Any]]:
+    """The learned policies (weights at the start of each protocol's online run, T_p = 2.2)
+    on the closed-loop problem of the policy references: their cost on the same footing."""
+    spec = REFERENCES["best policy of the critic's basis for the game's cost"]
+    sc = scenario_for(2.2, HEADLINE_PROTOCOL, quick=quick)
+    built = _build(sc)
+    rows = []
+    for protocol, per in weights.items():
+        w = per.get(2.2, {}).get("w_initial")
+        if w is None:
+            continue
+        run = evaluate_policy(
+            built.plant,
+            built.basis,
+            built.game,
+            [sc.simulation.x0],
+            w,
+            attack=built.attack,
+            disturbance=built.disturbance,
+            horizon=spec["horizon"],
+            dt=spec["dt"],
+        )
+        rows.append(
+            {
+                "name": f"learned policy of `{protocol}` (its weights at t = 0, frozen)",
+                "objective": "learned-policy-cost",
+                "horizon": run.horizon,
+                "hold": spec["dt"],
+                "basis_size": built.basis.size,
+                "state_norm_at_2.2": run.state_norm_at(2.2),
+                "entry_time": entry_time(run.t, run.state_norm, sc.simulation.r_x),
+                "max_abs_u": run.max_abs_u,
+                "objective_value": run.objective_value,
+                "iterations": 0,
+                "converged": True,
+                "message": "evaluated, not optimised",
+                "wall_time_s": 0.0,
+            }
+        )
+    return rows
 
 
 def _run_tasks(
@@ -1338,13 +1446,10 @@ def reproduce(
     jobs = default_jobs() if jobs is None else max(1, int(jobs))
     levels = QUICK_IC_LEVELS if quick else IC_LEVELS
     protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
-    # Longest first on two workers: the cost-optimal reference (about 20 s) runs beside the
-    # 2.2 s deadline, the short terminal one after the first deadline to finish.
-    names = list(REFERENCES)
+    # Longest first: the deadlines, then REFERENCES_LONGEST_FIRST.
     tasks: list[tuple[Callable[..., Any], tuple[Any, ...]]] = [
-        (_reference_task, (names[-1], quick)),
         *((_deadline_task, (d, quick)) for d in DEADLINES),
-        *((_reference_task, (name, quick)) for name in names[:-1]),
+        *((_reference_task, (name, quick)) for name in REFERENCES_LONGEST_FIRST),
     ]
     if variants:
         tasks += [(_variant_task, (name, quick)) for name in VARIANTS]
@@ -1358,8 +1463,8 @@ def reproduce(
     with _compilation_cache() as cache:
         results = _run_tasks(tasks, jobs=jobs, cache=cache, say=say)
     n_fixed = len(DEADLINES) + len(REFERENCES)
-    per_deadline = dict(zip(DEADLINES, results[1 : 1 + len(DEADLINES)], strict=True))
-    by_name = {r["row"]["name"]: r for r in (results[0], *results[1 + len(DEADLINES) : n_fixed])}
+    per_deadline = dict(zip(DEADLINES, results[: len(DEADLINES)], strict=True))
+    by_name = {r["row"]["name"]: r for r in results[len(DEADLINES) : n_fixed]}
     references = [by_name[name] for name in REFERENCES]
     variant_results = results[n_fixed:]
 
@@ -1406,6 +1511,8 @@ def reproduce(
         dict(v, source=SEPARATE_SOURCE, status="ok", reason=None) for v in SEPARATE_VARIANTS
     ]
 
+    say("evaluating the learned policies on the references' closed-loop problem")
+    learned_refs = _learned_reference_rows(weights, quick)
     base = scenario_for(2.2, HEADLINE_PROTOCOL, quick=quick)
     p = base.design
     claims = {
@@ -1458,7 +1565,7 @@ def reproduce(
         settings=settings,
         wall_time_s=time.perf_counter() - t_start,
         timings=timings,
-        references=[r["row"] for r in references],
+        references=[r["row"] for r in references] + learned_refs,
         reference_paths={r["row"]["name"]: r["path"] for r in references},
     )
 
@@ -1849,11 +1956,17 @@ def report_markdown(repro: Reproduction, report: Mapping[str, Any] | None = None
     if repro.references:
         add("## What the deadline allows (model-based references, not learners)\n")
         add(
-            "Open-loop optimal inputs computed **with the drift f and the attack and disturbance "
-            "known in advance** (`ptirl.experiments.references`): `u = ū tanh(v)` piecewise "
-            "constant on `hold`, RK4, `jax.value_and_grad` + L-BFGS-B from u = 0. No learner can "
-            "match them; they answer whether a failed claim is physics or learning. The problems "
-            "are non-convex, so each number is an upper bound on the best achievable one.\n"
+            "Computed **with the drift f and the attack and disturbance known in advance** "
+            "(`ptirl.experiments.references`), so they are references, not learners; they tell "
+            "whether a failed claim is physics, the critic's basis, or learning. *Open-loop*: "
+            "the best input `u = ū tanh(v)`, piecewise constant on `hold`, from u = 0. *Best "
+            "policy*: the critic weights W whose saddle policy `u = −ū tanh(½R⁻¹Ū⁻¹gᵀ∇φᵀW)` "
+            "minimises the game's cost in closed loop, from the LQR weights of the "
+            "linearisation: what a learner that found the best weights of that basis would do. "
+            "RK4, `jax.value_and_grad`, L-BFGS-B. The problems are non-convex: each number is "
+            "what a local optimum reaches. Both kinds are tuned to this x0 and this attack "
+            "realisation, so they are optimistic for a feedback learned over Ω. *Learned policy*: "
+            "the weights a protocol learned, on the same closed-loop problem, for comparison.\n"
         )
         add(
             _md_table(
@@ -1871,14 +1984,21 @@ def report_markdown(repro: Reproduction, report: Mapping[str, Any] | None = None
                 [
                     (
                         r["name"],
-                        "‖x(T_p)‖²" if r["objective"] == "terminal" else "∫ Q(x) + U(u) dt",
+                        {
+                            "terminal": "‖x(T_p)‖² over inputs",
+                            "cost": "∫ Q(x) + U(u) dt over inputs",
+                            "learned-policy-cost": "— (the same closed-loop cost, evaluated)",
+                        }.get(
+                            r["objective"],
+                            f"∫ Q(x) + U(u) dt over the {r.get('basis_size')} weights",
+                        ),
                         f"{r['horizon']:g}",
                         _num(r["state_norm_at_2.2"]),
                         _num(r["entry_time"], ".4g"),
-                        _num(r["max_abs_u"], ".4g"),
+                        _num(r["max_abs_u"], ".15g"),
                         _num(r["objective_value"], ".6g"),
                         r["iterations"],
-                        "yes" if r["converged"] else f"no ({r['message'].lower()})",
+                        _converged(r),
                     )
                     for r in repro.references
                 ],
@@ -1900,6 +2020,16 @@ def report_markdown(repro: Reproduction, report: Mapping[str, Any] | None = None
         add("## Figures\n")
         add(", ".join(f"`{f}`" for f in rep["figures"]) + "\n")
     return "\n".join(out)
+
+
+def _converged(row: Mapping[str, Any]) -> str:
+    """The optimiser's verdict for the references table, in words."""
+    if row["converged"]:
+        return "yes"
+    msg = str(row["message"]).strip().rstrip(":").strip()
+    if msg.upper().startswith("ABNORMAL"):
+        return "no (the line search found no decrease: at a minimum to rounding, or stuck)"
+    return f"no ({msg.lower()})"
 
 
 def _failure_notes(repro: Reproduction) -> list[str]:
@@ -1931,19 +2061,49 @@ def _failure_notes(repro: Reproduction) -> list[str]:
             f"{float(np.max(a_late[tr.t[tr.t >= 1.7] <= 2.2])):.3g} N·m in [1.7, 2.2] s; it "
             "decays only as e^{-0.26t})"
         )
-    best = [r for r in repro.references if r.get("state_norm_at_2.2") is not None]
-    physics = (
-        " The deadline itself is feasible: the model-based references reach "
-        + "; ".join(
-            f"‖x(2.2)‖ = {_num(r['state_norm_at_2.2'])} ({r['name']}"
+
+    def reached(rows: list[dict[str, Any]]) -> str:
+        return "; ".join(
+            f"{r['name']}: ‖x(2.2)‖ = {_num(r['state_norm_at_2.2'])}"
             + (f", entry {_num(r['entry_time'], '.3g')} s" if r["entry_time"] is not None else "")
-            + f", max|u| {_num(r['max_abs_u'], '.3g')})"
-            for r in best
+            for r in rows
         )
-        + ", so the gap is the learner's, not the plant's."
-        if best
-        else ""
-    )
+
+    refs = [r for r in repro.references if r.get("state_norm_at_2.2") is not None]
+    open_loop = [r for r in refs if r["objective"] in ("terminal", "cost")]
+    policies = [r for r in refs if r["objective"] == "policy-cost"]
+    learned = [r for r in refs if r["objective"] == "learned-policy-cost"]
+    physics = ""
+    if open_loop:
+        physics += (
+            f" The deadline itself is feasible (model-based, open loop): {reached(open_loop)}."
+        )
+    if policies:
+        physics += (
+            " What the critic's policy class allows, with the best weights for the game's cost "
+            f"(model-based): {reached(policies)}. Where that is below r_x the gap is the "
+            "learner's; where it is above, no learner of that basis that optimises the game's "
+            "cost can meet the claim."
+        )
+        if learned:
+            physics += " On the same problem: " + "; ".join(
+                f"{r['name']}: J = {_num(r['objective_value'], '.5g')}" for r in learned
+            )
+            physics += ", against " + "; ".join(
+                f"J = {_num(r['objective_value'], '.5g')} ({r['name']})" for r in policies
+            )
+            same_basis = [r for r in policies if r.get("basis_size") == learned[0]["basis_size"]]
+            if same_basis and same_basis[0]["objective_value"]:
+                best_j = float(same_basis[0]["objective_value"])
+                physics += (
+                    " ("
+                    + ", ".join(
+                        f"{100.0 * (float(r['objective_value']) / best_j - 1.0):+.2g} %"
+                        for r in learned
+                    )
+                    + " against the best weights of the same basis)"
+                )
+            physics += "."
     if failing & {3, 6}:
         notes.append(
             "Claims 3 and 6: the learned closed loop is stable and respects |u| < ū, but the "
