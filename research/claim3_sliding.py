@@ -5,7 +5,10 @@ The basis of the built-in scenario is swapped for 10 quadratic monomials plus
 ``ln(‖x0‖/r_x)/T_X`` unless ``--slope``), optionally the full norm; ``--relative`` weights the
 bank windows by ``1/max(|c_i|, floor)`` (relative Bellman error), ``--logfrac`` draws that share
 of the bank starts at log-uniform radii. ``--learn-from 100`` freezes the policy after the
-offline rounds. Results of the session that wrote it: docs/results.md, "Is claim 3 reachable".
+offline rounds. ``--no-sliding`` drops the sliding terms, ``--full`` adds the full norm,
+``--qcones`` the position norms, ``--onpolicy`` starts that share of the policy-iteration bank
+on closed-loop paths of the current policy, ``--pi-k`` enlarges the PI stacks. Results of the
+session that wrote it: docs/results.md, "Is claim 3 reachable".
 
     python research/claim3_sliding.py --learn-from 100 --relative 0.05 --logfrac 0.5 --full
 """
