@@ -2,7 +2,8 @@
 
 These are **not learners**. They use the plant model, and the attack and disturbance known in
 advance, to answer one question of the reproduction: when a learned controller misses
-``‖x(T_p)‖ < r_x``, is that the physics (no input with ``|u| < ū`` can do it) or the learning?
+``‖x(T_p)‖ < r_x``, is that the physics (no input with ``|u| < ū`` can do it), the critic's
+basis (no weights of it give a policy that does), or the learning?
 
 Two open-loop optimal-control problems over a piecewise-constant input
 ``u_k = ū ⊙ tanh(v_k)`` (so ``|u| < ū`` holds by construction), held for ``hold`` seconds and
@@ -26,6 +27,10 @@ The gradient comes from ``jax.value_and_grad`` through the RK4 scan, the optimis
 L-BFGS-B. The problems are non-convex; L-BFGS-B finds a local optimum, which is an *upper
 bound* on the best achievable ``‖x(T_p)‖`` (and on ``J*``): enough to show that a claim is
 reachable, never that it is not.
+
+The closed loops are this module's own RK4 scans (not :mod:`ptirl.simulate`), because they
+must be differentiable end to end and carry no learner state; the policy reference holds the
+input over each step of ``dt`` like the simulator does.
 """
 
 from __future__ import annotations

@@ -2075,15 +2075,23 @@ def _failure_notes(repro: Reproduction) -> list[str]:
     learned = [r for r in refs if r["objective"] == "learned-policy-cost"]
     physics = ""
     if open_loop:
+        r_x = float(repro.settings["r_x"])
+        feasible = min(float(r["state_norm_at_2.2"]) for r in open_loop) < r_x
         physics += (
-            f" The deadline itself is feasible (model-based, open loop): {reached(open_loop)}."
+            " The deadline itself "
+            + (
+                "is feasible"
+                if feasible
+                else f"is not met by any open-loop input found (r_x = {r_x:g})"
+            )
+            + f" (model-based, open loop): {reached(open_loop)}."
         )
     if policies:
         physics += (
             " What the critic's policy class allows, with the best weights for the game's cost "
             f"(model-based): {reached(policies)}. Where that is below r_x the gap is the "
-            "learner's; where it is above, no learner of that basis that optimises the game's "
-            "cost can meet the claim."
+            "learner's; where it is above, the best weights found for the game's cost miss the "
+            "claim too (a local optimum: evidence, not proof, that the basis limits it)."
         )
         if learned:
             physics += " On the same problem: " + "; ".join(
