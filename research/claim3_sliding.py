@@ -39,6 +39,7 @@ ap.add_argument("--learn-from", type=float, default=0.0)
 ap.add_argument("--relative", type=float, default=0.0, help="floor of |c| in 1/|c| weights; 0: off")
 ap.add_argument("--logfrac", type=float, default=0.0, help="share of bank starts log-uniform in r")
 ap.add_argument("--rmin", type=float, default=0.01)
+ap.add_argument("--degrees", type=int, nargs="+", default=[2])
 ap.add_argument("--no-sliding", action="store_true", help="drop the sliding-variable terms")
 ap.add_argument(
     "--onpolicy", type=float, default=0.0, help="share of PI bank starts on closed-loop paths"
@@ -150,7 +151,7 @@ if args.qcones:
 if args.full:
     mats.append(np.eye(n))
 extra = PowerBasis(tuple(mats), powers=tuple(args.powers), eps=args.eps, prefix="s")
-basis = ConcatBasis(PolynomialBasis(n, degrees=(2,)), extra)
+basis = ConcatBasis(PolynomialBasis(n, degrees=tuple(args.degrees)), extra)
 runner.build_basis = lambda sc_, n_state: basis
 print(f"T_X = {res.T_X:.3f}  slope = {slope:.3f}  N = {basis.size}")
 t0 = time.perf_counter()
