@@ -71,3 +71,23 @@ def test_unknown_name_lists_the_builtins() -> None:
     with pytest.raises(ValueError, match=r"paper-tp2\.2"):
         load_scenario("no-such-scenario")
     assert isinstance(Scenario(), Scenario)
+
+
+def test_norm_powers_append_smoothed_norms_to_the_basis() -> None:
+    import numpy as np
+
+    from ptirl.experiments.runner import ScenarioError, build_basis
+
+    data = BUILTIN["paper-tp2.2"].model_dump()
+    data["basis"].update(norm_powers=[1.0, 1.5], norm_eps=0.03)
+    basis = build_basis(Scenario.model_validate(data), 4)
+    assert basis.size == 12
+    assert basis.labels[-2:] == ("norm1^1", "norm1^1.5")
+    x = np.array([0.3, -0.2, 0.1, 0.4])
+    r2 = float(x @ x)
+    want = [(r2 + 0.03**2) ** (p / 2) - 0.03**p for p in (1.0, 1.5)]
+    np.testing.assert_allclose(np.asarray(basis(x))[-2:], want, rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(basis(np.zeros(4))), 0.0, atol=0)
+    data["basis"]["norm_powers"] = [1.5, 1.5]
+    with pytest.raises(ScenarioError, match=r"basis.norm_powers = \[1.5, 1.5\]"):
+        build_basis(Scenario.model_validate(data), 4)

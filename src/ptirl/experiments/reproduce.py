@@ -60,7 +60,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ptirl.basis import ConcatBasis, PowerBasis
 from ptirl.design import DesignResult, ResidualConstants, certify, mismatch_coefficients
 from ptirl.experiments.references import (
     BestPolicy,
@@ -73,6 +72,7 @@ from ptirl.experiments.runner import (
     PreparedScenario,
     RunResult,
     _build,
+    build_basis,
     entry_time,
     prepare_scenario,
     run_prepared,
@@ -144,7 +144,7 @@ METHODS: dict[str, str] = {
 #: The model-based references of the report (:mod:`ptirl.experiments.references`), nominal
 #: x0 at T_p = 2.2 s, in report order: name -> ``kind`` ("open-loop": :func:`optimal_input`;
 #: "policy": :func:`best_policy_weights` on the critic's basis, plus the norms of
-#: :data:`REFERENCE_POWERS` where ``extra``) and keyword arguments. The cost problems run 4 s
+#: :data:`REFERENCE_NORMS` where ``extra``) and keyword arguments. The cost problems run 4 s
 #: so that they do not end at the deadline. Open-loop cost, measured: 400 L-BFGS-B iterations
 #: give J = 92.29 against 92.20 after 3000, and RK4 at 10 ms against 5 ms changes J by 0.01 %.
 REFERENCES: dict[str, dict[str, Any]] = {
@@ -187,10 +187,10 @@ REFERENCES_LONGEST_FIRST = (
     "best policy of the critic's basis for the game's cost",
     "open-loop optimum of ‖x(2.2)‖",
 )
-#: The richer basis of the second policy reference: the critic's basis plus the smoothed
-#: norms ``(‖x‖² + ε²)^{p/2} − ε^p`` (``PowerBasis``), the shapes V* has near 0 (SPEC §3).
-REFERENCE_POWERS = (1.0, 1.5)
-REFERENCE_POWER_EPS = 0.03
+#: The richer basis of the second policy reference (and of the matching ``--variants`` row):
+#: the critic's basis plus the smoothed norms ``(‖x‖² + ε²)^{p/2} − ε^p`` (``PowerBasis``),
+#: the shapes V* has near 0 (SPEC §3); scenario fields of ``[basis]``.
+REFERENCE_NORMS: dict[str, Any] = {"norm_powers": [1.0, 1.5], "norm_eps": 0.03}
 #: ``--quick``: fewer iterations (a smoke test of the path, not the numbers).
 QUICK_REFERENCE_MAXITER = 60
 QUICK_POLICY_MAXITER = 15
@@ -302,6 +302,10 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         "basis": {"degrees": [2, 4]},
     },
     "offline-pi, 20 Gaussian RBFs (paper text)": {"basis": {"family": "rbf", "n_rbf": 20}},
+    # the basis whose best weights meet claim 3 (see the references): what PI makes of it
+    "offline-pi, quadratic + ‖x‖ + ‖x‖^1.5 (the reference's richer basis)": {
+        "basis": dict(REFERENCE_NORMS)
+    },
     # App. B: the Koopman warm start on the manipulator does not certify (2‖P‖c_K > λ_min(Q),
     # `ptirl warmstart paper-tp2.2`), so these proceed without the certificate and say so
     "Koopman warm start (App. B, uncertified), no PI": {
@@ -1288,13 +1292,9 @@ def _reference_task(name: str, quick: bool, progress: Progress | None = None) ->
     else:
         basis = built.basis
         if spec.pop("extra"):
-            power = PowerBasis(
-                (np.eye(built.plant.n_state),),
-                powers=REFERENCE_POWERS,
-                eps=REFERENCE_POWER_EPS,
-                prefix="norm",
-            )
-            basis = ConcatBasis(basis, power)
+            data = sc.model_dump()
+            data["basis"].update(REFERENCE_NORMS)
+            basis = build_basis(Scenario.model_validate(data), built.plant.n_state)
         ref = best_policy_weights(
             built.plant,
             basis,

@@ -35,7 +35,14 @@ import ptirl._jax  # noqa: F401  (float64)
 import jax.numpy as jnp
 import numpy as np
 
-from ptirl.basis import Basis, PolynomialBasis, RBFBasis, check_vanishes_at_origin
+from ptirl.basis import (
+    Basis,
+    ConcatBasis,
+    PolynomialBasis,
+    PowerBasis,
+    RBFBasis,
+    check_vanishes_at_origin,
+)
 from ptirl.design import DesignParameters, DesignResult, design
 from ptirl.experiments.protocol import build_stack, policy_iteration
 from ptirl.experiments.scenario import Scenario
@@ -312,6 +319,14 @@ def build_basis(sc: Scenario, n_state: int) -> Basis:
             basis = RBFBasis.random_in_ball(n_state, b.n_rbf, b.radius, b.width, b.seed)
         except ValueError as exc:
             raise ScenarioError(f"basis: {exc}") from None
+    if b.norm_powers:
+        try:
+            norms = PowerBasis(
+                (np.eye(n_state),), powers=tuple(b.norm_powers), eps=b.norm_eps, prefix="norm"
+            )
+        except ValueError as exc:
+            raise ScenarioError(f"basis.norm_powers = {b.norm_powers}: {exc}") from None
+        basis = ConcatBasis(basis, norms)
     check_vanishes_at_origin(basis)
     return basis
 

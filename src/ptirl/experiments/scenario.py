@@ -193,6 +193,14 @@ class BasisSpec(BaseModel):
     radius: PosFloat = Field(2.0, description="rbf: centres uniform in the ball of this radius")
     width: PosFloat = Field(1.0, description="rbf: common width σ_j")
     seed: Annotated[int, Field(ge=0)] = Field(0, description="rbf: seed of the centres")
+    norm_powers: list[PosFloat] = Field(
+        [],
+        max_length=8,
+        description="extra terms (‖x‖² + ε²)^{p/2} − ε^p, one per distinct p (e.g. [1.0, 1.5]), "
+        "appended to the family's basis: the shapes V* has near 0 under λx κ1 ‖x‖ "
+        "(PowerBasis with D = I); default none",
+    )
+    norm_eps: PosFloat = Field(0.03, description="smoothing ε of norm_powers [state units]")
 
 
 class LearnerSpec(BaseModel):
