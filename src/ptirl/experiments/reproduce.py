@@ -1098,6 +1098,8 @@ def _variant_row(
 ) -> dict[str, Any]:
     lrn, b = sc.learner, sc.basis
     basis = f"polynomial degrees {b.degrees}" if b.family == "polynomial" else f"{b.n_rbf} RBFs"
+    if b.norm_powers:
+        basis += " + " + " + ".join(f"‖x‖^{p:g}" for p in b.norm_powers) + f" (ε = {b.norm_eps:g})"
     data = (
         f"bank: {lrn.bank_windows} windows in ‖x‖ ≤ {lrn.bank_radius:g}, off-policy "
         f"{lrn.off_policy}"
