@@ -251,6 +251,19 @@ def test_design_entries_match_the_paper() -> None:
     assert all(set(e) >= ENTRY_KEYS for e in entries)
 
 
+def test_optimiser_verdicts_read_as_words() -> None:
+    from ptirl.experiments.reproduce import _converged
+
+    assert _converged({"converged": True, "message": "CONVERGENCE: ..."}) == "yes"
+    assert _converged({"converged": False, "message": "ABNORMAL: "}).startswith(
+        "no (the line search found no decrease"
+    )
+    assert (
+        _converged({"converged": False, "message": "STOP: TOTAL NO. OF ITERATIONS REACHED LIMIT"})
+        == "no (stop: total no. of iterations reached limit)"
+    )
+
+
 def test_refuses_an_existing_directory_without_force(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -2091,9 +2091,12 @@ def _failure_notes(repro: Reproduction) -> list[str]:
     if policies:
         physics += (
             " What the critic's policy class allows, with the best weights for the game's cost "
-            f"(model-based): {reached(policies)}. Where that is below r_x the gap is the "
-            "learner's; where it is above, the best weights found for the game's cost miss the "
-            "claim too (a local optimum: evidence, not proof, that the basis limits it)."
+            f"(model-based): {reached(policies)}. Where that is below r_x, what is missing is in "
+            "the learning or in what it optimises: the learner solves the zero-sum game (a "
+            "worst-case attacker and disturbance over Ω), the reference minimises Q + U under "
+            "the attack that acts, from this x0. Where it is above, the best weights found "
+            "miss the claim too (a local optimum: evidence, not proof, that the basis limits "
+            "it)."
         )
         if learned:
             physics += " On the same problem: " + "; ".join(
