@@ -48,8 +48,10 @@ import scipy.optimize
 
 import ptirl._jax  # noqa: F401  (float64)
 from ptirl._checks import check_int, check_positive
+from ptirl.experiments.protocol import sample_ball
 from ptirl.game import Game, control_penalty, state_penalty
 from ptirl.plants.base import ControlAffinePlant
+from ptirl.simulate import _rk4  # the simulator's RK4 step, as in experiments.batch
 
 __all__ = [
     "BestPolicy",
@@ -107,16 +109,6 @@ class OptimalInput(_Path):
     wall_time_s: float
 
 
-def _rk4(
-    rhs: Callable[[jax.Array, jax.Array], jax.Array], x: jax.Array, t: jax.Array, h: float
-) -> jax.Array:
-    k1 = rhs(x, t)
-    k2 = rhs(x + 0.5 * h * k1, t + 0.5 * h)
-    k3 = rhs(x + 0.5 * h * k2, t + 0.5 * h)
-    k4 = rhs(x + h * k3, t + h)
-    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
 def _rk4_program(
     plant: ControlAffinePlant,
     attack: Callable[[Any], jax.Array],
@@ -138,7 +130,7 @@ def _rk4_program(
 
     def sub(carry: tuple[jax.Array, jax.Array, jax.Array], u: jax.Array) -> Any:
         x, t, acc = carry
-        x_new = _rk4(lambda z, tau: rhs(z, u, tau), x, t, h)
+        x_new = _rk4(lambda tau, z: rhs(z, u, tau), t, x, h)
         # trapezoidal rule for the running cost on the same grid
         acc = acc + 0.5 * h * (cost_rate(x, u) + cost_rate(x_new, u))
         return (x_new, t + h, acc), x_new
@@ -295,10 +287,7 @@ def lqr_weights(
 
     A, B = plant.linearization()
     P = scipy.linalg.solve_continuous_are(A, B, np.asarray(game.Qx), np.diag(np.asarray(game.r)))
-    rng = np.random.default_rng(seed)
-    z = rng.standard_normal((n_points, plant.n_state))
-    z /= np.linalg.norm(z, axis=1, keepdims=True)
-    X = z * radius * rng.uniform(size=(n_points, 1)) ** (1.0 / plant.n_state)
+    X = sample_ball(n_points, plant.n_state, radius, np.random.default_rng(seed))
     Phi = np.asarray(basis(X))
     target = np.einsum("ij,jk,ik->i", X, P, X)
     return np.asarray(np.linalg.lstsq(Phi, target, rcond=None)[0], dtype=np.float64)
@@ -334,7 +323,7 @@ def _policy_program(
             u = policy(w, x)
             rate = state_penalty(x, game) + control_penalty(u, game)
             x_new = _rk4(
-                lambda z, tau: plant.dynamics(z, u, attack(tau), disturbance(tau)), x, t, dt
+                lambda tau, z: plant.dynamics(z, u, attack(tau), disturbance(tau)), t, x, dt
             )
             return (x_new, t + dt), (x_new, u, rate)
 
@@ -349,6 +338,32 @@ def _starts(x0s: Any, n_state: int) -> jax.Array:
     if X0.ndim != 2 or X0.shape[1] != n_state:
         raise ValueError(f"x0s has shape {X0.shape}; expected (n_starts, {n_state})")
     return X0
+
+
+def _weights(name: str, weights: Any, basis: Any) -> np.ndarray:
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (basis.size,):
+        raise ValueError(f"{name} has shape {w.shape}; the basis has {basis.size}")
+    return w
+
+
+def _policy_run(
+    closed_loop: Callable[[jax.Array, jax.Array], tuple[jax.Array, jax.Array, jax.Array]],
+    n_steps: int,
+    dt: float,
+    w: np.ndarray,
+    X0: jax.Array,
+) -> PolicyRun:
+    """All starts at once; the path of the first one and the mean cost."""
+    xs, us, costs = jax.jit(jax.vmap(closed_loop, in_axes=(None, 0)))(jnp.asarray(w), X0)
+    return PolicyRun(
+        weights=w,
+        horizon=float(n_steps * dt),
+        t=np.arange(n_steps + 1) * dt,
+        x=np.asarray(xs[0]),
+        u=np.asarray(us[0]),
+        objective_value=float(jnp.mean(costs)),
+    )
 
 
 def evaluate_policy(
@@ -370,19 +385,7 @@ def evaluate_policy(
     """
     n_steps, closed_loop = _policy_program(plant, basis, game, attack, disturbance, horizon, dt)
     X0 = _starts(x0s, plant.n_state)
-    w = np.asarray(weights, dtype=np.float64)
-    if w.shape != (basis.size,):
-        raise ValueError(f"weights has shape {w.shape}; the basis has {basis.size}")
-    run = jax.jit(jax.vmap(closed_loop, in_axes=(None, 0)))
-    xs, us, costs = run(jnp.asarray(w), X0)
-    return PolicyRun(
-        weights=w,
-        horizon=float(horizon),
-        t=np.arange(n_steps + 1) * dt,
-        x=np.asarray(xs[0]),
-        u=np.asarray(us[0]),
-        objective_value=float(jnp.mean(costs)),
-    )
+    return _policy_run(closed_loop, n_steps, dt, _weights("weights", weights, basis), X0)
 
 
 def best_policy_weights(
@@ -408,9 +411,11 @@ def best_policy_weights(
     check_int("maxiter", maxiter, low=1)
     n_steps, closed_loop = _policy_program(plant, basis, game, attack, disturbance, horizon, dt)
     X0 = _starts(x0s, plant.n_state)
-    w_start = lqr_weights(plant, basis, game) if weights0 is None else np.asarray(weights0, float)
-    if w_start.shape != (basis.size,):
-        raise ValueError(f"weights0 has shape {w_start.shape}; the basis has {basis.size}")
+    w_start = (
+        lqr_weights(plant, basis, game)
+        if weights0 is None
+        else _weights("weights0", weights0, basis)
+    )
 
     def loss(w: jax.Array) -> jax.Array:
         return jnp.mean(jax.vmap(lambda x0: closed_loop(w, x0)[2])(X0))
@@ -427,15 +432,14 @@ def best_policy_weights(
         fun, w_start, jac=True, method="L-BFGS-B", options={"maxiter": maxiter}
     )
     wall = time.perf_counter() - t0
-    w_best = np.asarray(sol.x, dtype=np.float64)
-    xs, us, _ = jax.jit(closed_loop)(jnp.asarray(w_best), X0[0])
+    run = _policy_run(closed_loop, n_steps, dt, np.asarray(sol.x, dtype=np.float64), X0)
     return BestPolicy(
-        weights=w_best,
+        weights=run.weights,
         start_weights=w_start,
-        horizon=float(horizon),
-        t=np.arange(n_steps + 1) * dt,
-        x=np.asarray(xs),
-        u=np.asarray(us),
+        horizon=run.horizon,
+        t=run.t,
+        x=run.x,
+        u=run.u,
         objective_value=float(sol.fun),
         start_objective=float(start_value),
         iterations=int(sol.nit),

@@ -64,6 +64,7 @@ from ptirl.design import DesignResult, ResidualConstants, certify, mismatch_coef
 from ptirl.experiments.references import (
     BestPolicy,
     OptimalInput,
+    PolicyRun,
     best_policy_weights,
     evaluate_policy,
     optimal_input,
@@ -1267,6 +1268,37 @@ def _variant_task(name: str, quick: bool, progress: Progress | None = None) -> d
     return row
 
 
+def _reference_row(
+    name: str,
+    objective: str,
+    ref: OptimalInput | PolicyRun,
+    *,
+    hold: float,
+    basis_size: int | None,
+    r_x: float | None,
+    iterations: int,
+    converged: bool,
+    message: str,
+    wall_time_s: float,
+) -> dict[str, Any]:
+    """One row of the references table; ``r_x = None``: no entry time (terminal objective)."""
+    return {
+        "name": name,
+        "objective": objective,
+        "horizon": ref.horizon,
+        "hold": hold,
+        "basis_size": basis_size,
+        "state_norm_at_2.2": ref.state_norm_at(2.2),
+        "entry_time": None if r_x is None else entry_time(ref.t, ref.state_norm, r_x),
+        "max_abs_u": ref.max_abs_u,
+        "objective_value": ref.objective_value,
+        "iterations": iterations,
+        "converged": converged,
+        "message": message,
+        "wall_time_s": wall_time_s,
+    }
+
+
 def _reference_task(name: str, quick: bool, progress: Progress | None = None) -> dict[str, Any]:
     """One model-based reference of :data:`REFERENCES` (it uses f: not a learner)."""
     say = _emitter(progress)
@@ -1307,22 +1339,18 @@ def _reference_task(name: str, quick: bool, progress: Progress | None = None) ->
             **spec,
         )
         objective, step, basis_size = "policy-cost", spec["dt"], basis.size
-    entry = entry_time(ref.t, ref.state_norm, r_x) if objective != "terminal" else None
-    row = {
-        "name": name,
-        "objective": objective,
-        "horizon": ref.horizon,
-        "hold": step,
-        "basis_size": basis_size,
-        "state_norm_at_2.2": ref.state_norm_at(2.2),
-        "entry_time": entry,
-        "max_abs_u": ref.max_abs_u,
-        "objective_value": ref.objective_value,
-        "iterations": ref.iterations,
-        "converged": ref.converged,
-        "message": ref.message,
-        "wall_time_s": ref.wall_time_s,
-    }
+    row = _reference_row(
+        name,
+        objective,
+        ref,
+        hold=step,
+        basis_size=basis_size,
+        r_x=r_x if objective != "terminal" else None,
+        iterations=ref.iterations,
+        converged=ref.converged,
+        message=ref.message,
+        wall_time_s=ref.wall_time_s,
+    )
     say(
         f"reference: {name}: ‖x(2.2)‖ = {_num(row['state_norm_at_2.2'])}, max|u| "
         f"{_num(row['max_abs_u'], '.15g')}, {ref.iterations} iterations, "
@@ -1356,21 +1384,18 @@ def _learned_reference_rows(
             dt=spec["dt"],
         )
         rows.append(
-            {
-                "name": f"learned policy of `{protocol}` (its weights at t = 0, frozen)",
-                "objective": "learned-policy-cost",
-                "horizon": run.horizon,
-                "hold": spec["dt"],
-                "basis_size": built.basis.size,
-                "state_norm_at_2.2": run.state_norm_at(2.2),
-                "entry_time": entry_time(run.t, run.state_norm, sc.simulation.r_x),
-                "max_abs_u": run.max_abs_u,
-                "objective_value": run.objective_value,
-                "iterations": 0,
-                "converged": True,
-                "message": "evaluated, not optimised",
-                "wall_time_s": 0.0,
-            }
+            _reference_row(
+                f"learned policy of `{protocol}` (its weights at t = 0, frozen)",
+                "learned-policy-cost",
+                run,
+                hold=spec["dt"],
+                basis_size=built.basis.size,
+                r_x=sc.simulation.r_x,
+                iterations=0,
+                converged=True,
+                message="evaluated, not optimised",
+                wall_time_s=0.0,
+            )
         )
     return rows
 
