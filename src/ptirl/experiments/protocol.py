@@ -16,6 +16,7 @@ rounds are the policy-iteration scheme of zero-sum games (Kleinman-like for the 
 from __future__ import annotations
 
 import functools
+import math
 import threading
 from collections.abc import Callable
 from dataclasses import replace
@@ -27,10 +28,11 @@ import numpy as np
 
 import ptirl._jax  # noqa: F401  (float64)
 from ptirl._checks import check_int, check_positive
+from ptirl.game import Game, control_penalty, saddle_policies, state_penalty
 from ptirl.learner import IRLController, ReplayStack, select_informative
 from ptirl.learner.critic import CriticLaw
 from ptirl.plants.base import ControlAffinePlant
-from ptirl.simulate import make_simulator
+from ptirl.simulate import _rk4, make_simulator
 
 
 def sample_ball(n: int, dim: int, radius: float, rng: np.random.Generator) -> np.ndarray:
@@ -199,3 +201,83 @@ def policy_iteration(
         w, _ = fit_weights(controller.critic, stack, w, dt=controller.dt)
         history.append(w)
     return w, stack, history
+
+
+def closed_loop_program(
+    plant: ControlAffinePlant,
+    basis: Any,
+    game: Game,
+    attack: Callable[[Any], jax.Array],
+    disturbance: Callable[[Any], jax.Array],
+    horizon: float,
+    dt: float,
+) -> tuple[int, Callable[[jax.Array, jax.Array], tuple[jax.Array, jax.Array, jax.Array]]]:
+    """``(n_steps, closed_loop)``: ``closed_loop(W, x0) -> (x, u, ∫ Q + U dt)``, checked.
+
+    The saddle policy of the critic weights ``W`` in closed loop from ``x0`` over ``horizon``,
+    RK4 at ``dt`` with the input held per step, under the given attack and disturbance; the
+    cost is the game's ``Q(x) + U(u)`` by the rectangle rule. Differentiable in ``W``.
+    """
+    check_positive("horizon", horizon)
+    check_positive("dt", dt)
+    if basis.n_state != plant.n_state:
+        raise ValueError(f"the basis is on {basis.n_state} states; the plant has {plant.n_state}")
+    n_steps = round(horizon / dt)
+    if n_steps < 1 or not math.isclose(n_steps * dt, horizon, rel_tol=1e-9):
+        raise ValueError(f"horizon = {horizon:g} s is not a whole number of dt = {dt:g} s steps")
+
+    def policy(w: jax.Array, x: jax.Array) -> jax.Array:
+        grad_v = basis.jacobian(x).T @ w
+        return saddle_policies(grad_v, plant.input_map(x), plant.disturbance_map(x), game).u
+
+    def closed_loop(w: jax.Array, x0: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        def step(carry: tuple[jax.Array, jax.Array], _: Any) -> Any:
+            x, t = carry
+            u = policy(w, x)
+            rate = state_penalty(x, game) + control_penalty(u, game)
+            x_new = _rk4(
+                lambda tau, z: plant.dynamics(z, u, attack(tau), disturbance(tau)), t, x, dt
+            )
+            return (x_new, t + dt), (x_new, u, rate)
+
+        _, (xs, us, rates) = jax.lax.scan(step, (x0, jnp.zeros(())), None, length=n_steps)
+        return jnp.concatenate([x0[None], xs]), us, jnp.sum(rates) * dt
+
+    return n_steps, closed_loop
+
+
+def closed_loop_costs(
+    plant: ControlAffinePlant,
+    basis: Any,
+    game: Game,
+    x0s: Any,
+    *,
+    horizon: float,
+    dt: float,
+) -> Callable[[np.ndarray], np.ndarray]:
+    """``measure(W)``: the measured closed-loop cost of each row of ``W``, for the learner.
+
+    Each row's saddle policy runs one controlled experiment from every row of ``x0s`` over
+    ``horizon`` (no attack, no disturbance, like the bank windows); ``measure`` returns the
+    mean ``∫ Q(x) + U(u) dt`` per row, all of them in one compiled, vectorised call. This is
+    what :func:`ptirl.learner.search.measured_cost_search` gets: numbers, never ``f``.
+    """
+    _, closed_loop = closed_loop_program(
+        plant, basis, game, _zero(plant.n_input), _zero(plant.n_disturbance), horizon, dt
+    )
+    X0 = jnp.atleast_2d(jnp.asarray(x0s, dtype=jnp.float64))
+    if X0.ndim != 2 or X0.shape[1] != plant.n_state:
+        raise ValueError(f"x0s has shape {X0.shape}; expected (n_starts, {plant.n_state})")
+
+    def mean_cost(w: jax.Array) -> jax.Array:
+        return jnp.mean(jax.vmap(lambda x0: closed_loop(w, x0)[2])(X0))
+
+    batch = jax.jit(jax.vmap(mean_cost))
+
+    def measure(W: np.ndarray) -> np.ndarray:
+        W = np.atleast_2d(np.asarray(W, dtype=np.float64))
+        if W.shape[1] != basis.size:
+            raise ValueError(f"W has {W.shape[1]} columns; the basis has {basis.size}")
+        return np.asarray(batch(jnp.asarray(W)), dtype=np.float64)
+
+    return measure

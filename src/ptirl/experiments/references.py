@@ -28,9 +28,10 @@ L-BFGS-B. The problems are non-convex; L-BFGS-B finds a local optimum, which is 
 bound* on the best achievable ``‖x(T_p)‖`` (and on ``J*``): enough to show that a claim is
 reachable, never that it is not.
 
-The closed loops are this module's own RK4 scans (not :mod:`ptirl.simulate`), because they
-must be differentiable end to end and carry no learner state; the policy reference holds the
-input over each step of ``dt`` like the simulator does.
+The closed loops are RK4 scans with the simulator's step (not :func:`ptirl.simulate.simulate`),
+because they must be differentiable end to end and carry no learner state; the policy
+reference uses :func:`ptirl.experiments.protocol.closed_loop_program`, which holds the input
+over each step of ``dt`` like the simulator does.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ import scipy.optimize
 
 import ptirl._jax  # noqa: F401  (float64)
 from ptirl._checks import check_int, check_positive
-from ptirl.experiments.protocol import sample_ball
+from ptirl.experiments.protocol import closed_loop_program, sample_ball
 from ptirl.game import Game, control_penalty, state_penalty
 from ptirl.plants.base import ControlAffinePlant
 from ptirl.simulate import _rk4  # the simulator's RK4 step, as in experiments.batch
@@ -293,46 +294,6 @@ def lqr_weights(
     return np.asarray(np.linalg.lstsq(Phi, target, rcond=None)[0], dtype=np.float64)
 
 
-def _policy_program(
-    plant: ControlAffinePlant,
-    basis: Any,
-    game: Game,
-    attack: Callable[[Any], jax.Array],
-    disturbance: Callable[[Any], jax.Array],
-    horizon: float,
-    dt: float,
-) -> tuple[int, Callable[[jax.Array, jax.Array], tuple[jax.Array, jax.Array, jax.Array]]]:
-    """``(n_steps, closed_loop)``: ``closed_loop(W, x0) -> (x, u, ∫ Q + U dt)``, checked."""
-    from ptirl.game import saddle_policies
-
-    check_positive("horizon", horizon)
-    check_positive("dt", dt)
-    if basis.n_state != plant.n_state:
-        raise ValueError(f"the basis is on {basis.n_state} states; the plant has {plant.n_state}")
-    n_steps = round(horizon / dt)
-    if n_steps < 1 or not math.isclose(n_steps * dt, horizon, rel_tol=1e-9):
-        raise ValueError(f"horizon = {horizon:g} s is not a whole number of dt = {dt:g} s steps")
-
-    def policy(w: jax.Array, x: jax.Array) -> jax.Array:
-        grad_v = basis.jacobian(x).T @ w
-        return saddle_policies(grad_v, plant.input_map(x), plant.disturbance_map(x), game).u
-
-    def closed_loop(w: jax.Array, x0: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-        def step(carry: tuple[jax.Array, jax.Array], _: Any) -> Any:
-            x, t = carry
-            u = policy(w, x)
-            rate = state_penalty(x, game) + control_penalty(u, game)
-            x_new = _rk4(
-                lambda tau, z: plant.dynamics(z, u, attack(tau), disturbance(tau)), t, x, dt
-            )
-            return (x_new, t + dt), (x_new, u, rate)
-
-        _, (xs, us, rates) = jax.lax.scan(step, (x0, jnp.zeros(())), None, length=n_steps)
-        return jnp.concatenate([x0[None], xs]), us, jnp.sum(rates) * dt
-
-    return n_steps, closed_loop
-
-
 def _starts(x0s: Any, n_state: int) -> jax.Array:
     X0 = jnp.atleast_2d(jnp.asarray(x0s, dtype=jnp.float64))
     if X0.ndim != 2 or X0.shape[1] != n_state:
@@ -383,7 +344,7 @@ def evaluate_policy(
     The same closed loop and cost as :func:`best_policy_weights`, at given weights (e.g. the
     learned ones), so their costs compare on one problem. Uses f.
     """
-    n_steps, closed_loop = _policy_program(plant, basis, game, attack, disturbance, horizon, dt)
+    n_steps, closed_loop = closed_loop_program(plant, basis, game, attack, disturbance, horizon, dt)
     X0 = _starts(x0s, plant.n_state)
     return _policy_run(closed_loop, n_steps, dt, _weights("weights", weights, basis), X0)
 
@@ -409,7 +370,7 @@ def best_policy_weights(
     :func:`lqr_weights`). Uses f: a reference for what the basis allows, not a learner.
     """
     check_int("maxiter", maxiter, low=1)
-    n_steps, closed_loop = _policy_program(plant, basis, game, attack, disturbance, horizon, dt)
+    n_steps, closed_loop = closed_loop_program(plant, basis, game, attack, disturbance, horizon, dt)
     X0 = _starts(x0s, plant.n_state)
     w_start = (
         lqr_weights(plant, basis, game)

@@ -44,7 +44,12 @@ from ptirl.basis import (
     check_vanishes_at_origin,
 )
 from ptirl.design import DesignParameters, DesignResult, design
-from ptirl.experiments.protocol import build_stack, policy_iteration
+from ptirl.experiments.protocol import (
+    build_stack,
+    closed_loop_costs,
+    policy_iteration,
+    sample_ball,
+)
 from ptirl.experiments.scenario import Scenario
 from ptirl.game import Game
 from ptirl.learner import (
@@ -56,6 +61,7 @@ from ptirl.learner import (
     informativity,
 )
 from ptirl.learner.critic import CriticLaw
+from ptirl.learner.search import measured_cost_search
 from ptirl.plants import (
     LinearPlant,
     TwoLinkManipulator,
@@ -96,6 +102,7 @@ class PreparedScenario:
     data_time: float
     timings: dict[str, float]
     warm_start: dict[str, Any] | None = None  # summary of the Koopman warm start, if any
+    policy_search: dict[str, Any] | None = None  # summary of the measured-cost search, if any
 
 
 class ScenarioError(ValueError):
@@ -443,6 +450,47 @@ def entry_time(t: np.ndarray, norm: np.ndarray, r_x: float) -> float | None:
     return None if last == len(t) - 1 else float(t[last + 1])
 
 
+def _policy_search(
+    sc: Scenario,
+    plant: ControlAffinePlant,
+    basis: Basis,
+    game: Game,
+    w: Any,
+    rng: np.random.Generator,
+    say: Callable[[str], None],
+) -> tuple[Any, dict[str, Any]]:
+    """The measured-cost policy search of ``sc`` from ``w``: ``(weights, summary)``.
+
+    The experiments start uniform in the bank's ball; the learner sees only their costs.
+    """
+    lrn = sc.learner
+    n, H = lrn.policy_search_starts, lrn.policy_search_horizon
+    say(
+        f"policy search: at most {lrn.policy_search_iterations} iterations on the measured cost "
+        f"of {n} experiments of {H:g} s in ‖x‖ <= {lrn.bank_radius:g}"
+    )
+    x0s = sample_ball(n, plant.n_state, lrn.bank_radius, rng)
+    measure = closed_loop_costs(plant, basis, game, x0s, horizon=H, dt=lrn.policy_search_dt)
+    found = measured_cost_search(
+        measure,
+        np.asarray(w),
+        step=lrn.policy_search_step,
+        maxiter=lrn.policy_search_iterations,
+        progress=say,
+    )
+    info = found.summary()
+    info.update(
+        experiments=found.evaluations * n,
+        plant_time_s=found.evaluations * n * H,
+        until=lrn.policy_search_until,
+    )
+    say(
+        f"policy search: measured J {found.start_cost:.5g} -> {found.cost:.5g} in "
+        f"{found.iterations} iterations ({found.message})"
+    )
+    return jnp.asarray(found.weights), info
+
+
 def prepare_scenario(
     sc: Scenario, *, progress: Callable[[str], None] | None = None
 ) -> PreparedScenario:
@@ -494,6 +542,7 @@ def prepare_scenario(
     t1 = time.perf_counter()
     data_time = 0.0
     warm_info: dict[str, Any] | None = None
+    search_info: dict[str, Any] | None = None
     w = jnp.asarray(w0)
     stack = ReplayStack.empty(k, basis.size)
     smin = cond = float("nan")
@@ -561,6 +610,17 @@ def prepare_scenario(
                     **bank,
                 )
                 data_time += lrn.policy_iterations * lrn.bank_windows * params.window
+            if lrn.policy_search_iterations > 0:
+                phase = "the policy search"
+                w, search_info = _policy_search(sc, plant, basis, game, w, rng, say)
+                data_time += search_info["plant_time_s"]
+                applied, learned = jnp.asarray(w), controller.policy
+                until = lrn.policy_search_until
+                controller = replace(
+                    controller,
+                    initial_policy=lambda x: learned(applied, x)[0],
+                    initial_policy_until=math.inf if until is None else until,
+                )
             phase = "the data bank"
             say(
                 f"collecting a data bank of {lrn.bank_windows} windows in "
@@ -608,6 +668,7 @@ def prepare_scenario(
         data_time=data_time,
         timings=timings,
         warm_start=warm_info,
+        policy_search=search_info,
     )
 
 
@@ -706,6 +767,8 @@ def run_prepared(
     metrics["data_collection_time"] = prep.data_time
     if prep.warm_start is not None:
         metrics["warm_start"] = prep.warm_start
+    if prep.policy_search is not None:
+        metrics["policy_search"] = prep.policy_search
     return RunResult(
         sc,
         res,

@@ -263,6 +263,33 @@ class LearnerSpec(BaseModel):
         description="offline rounds {bank under the current policy -> critic} with the design's "
         "λx, after the warm start and before the run; in [0, 100]",
     )
+    policy_search_iterations: Annotated[int, Field(ge=0, le=1000)] = Field(
+        0,
+        description="measured-cost policy search (ptirl.learner.search): L-BFGS-B iterations on "
+        "the closed-loop cost of controlled experiments, after the warm start and the "
+        "policy-iteration rounds; the searched policy is then applied (see "
+        "policy_search_until); 0 = off; in [0, 1000]",
+    )
+    policy_search_starts: Annotated[int, Field(ge=1, le=1000)] = Field(
+        16,
+        description="policy search: experiments per cost measurement, from initial states "
+        "uniform in the ball of bank_radius; in [1, 1000]",
+    )
+    policy_search_horizon: PosFloat = Field(
+        4.0, description="policy search: length of each experiment [s]"
+    )
+    policy_search_dt: PosFloat = Field(
+        0.004,
+        description="policy search: RK4 step of the experiments, input held per step [s]",
+    )
+    policy_search_step: PosFloat = Field(
+        0.05, description="policy search: central-difference step [weight units]"
+    )
+    policy_search_until: Annotated[float, Field(ge=0)] | None = Field(
+        None,
+        description="policy search: the searched policy acts while t < this [s] and the online "
+        "critic learns alongside; then the critic's policy acts; default (unset): the whole run",
+    )
     probe_amplitude: Annotated[float, Field(ge=0)] = Field(
         0.5, description="probing amplitude on the policy pre-activation (dimensionless)"
     )
@@ -364,6 +391,23 @@ class Scenario(BaseModel):
                 f"learner.bank_windows = {lrn.bank_windows} is below design.stack_size = "
                 f"{p.stack_size}"
             )
+        if lrn.policy_search_iterations > 0:
+            if lrn.data != "bank":
+                problems.append(
+                    "learner.policy_search_iterations > 0 needs learner.data = 'bank' "
+                    "(the search's experiments run before the online run, like the bank)"
+                )
+            search_steps = lrn.policy_search_horizon / lrn.policy_search_dt
+            if search_steps > MAX_STEPS:
+                problems.append(
+                    f"learner.policy_search_horizon / learner.policy_search_dt = "
+                    f"{search_steps:.3g} steps; allowed: at most {MAX_STEPS:.0e}"
+                )
+            elif abs(search_steps - round(search_steps)) > 1e-9 * search_steps:
+                problems.append(
+                    f"learner.policy_search_horizon = {lrn.policy_search_horizon:g} s must be a "
+                    f"whole number of learner.policy_search_dt = {lrn.policy_search_dt:g} s steps"
+                )
         if problems:
             raise PydanticCustomError(
                 "scenario_constraint", "{message}", {"message": "; ".join(problems)}

@@ -1,0 +1,75 @@
+"""``learner.policy_search_iterations`` in a scenario: the search, its data time, the policy."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import scipy.linalg
+from pydantic import ValidationError
+
+from ptirl.experiments.runner import run_scenario
+from ptirl.experiments.scenario import Scenario
+from tests_support import linear_scenario_dict
+
+SEARCH = {
+    "policy_search_iterations": 40,
+    "policy_search_starts": 8,
+    "policy_search_horizon": 10.0,
+    "policy_search_dt": 0.01,
+    "policy_search_step": 0.01,
+}
+
+
+def _scenario(**learner: object) -> Scenario:
+    d = linear_scenario_dict()
+    d["learner"].update(SEARCH | learner)
+    return Scenario.model_validate(d)
+
+
+def test_search_reaches_the_riccati_policy_and_that_policy_acts() -> None:
+    res = run_scenario(_scenario())
+    assert res.status == "ok"
+    ps = res.metrics["policy_search"]
+    assert ps["cost"] < ps["start_cost"]  # measured improvement from W0 = 0 (u = 0)
+    # λx = 0 and ū = 50 ≫ |u|: the optimum is LQR; the policy reads ∂V/∂x2 = W1 x1 + 2 W2 x2
+    d = linear_scenario_dict()
+    A = np.array(d["plant"]["params"]["A"])
+    B = np.array(d["plant"]["params"]["B"])
+    P = scipy.linalg.solve_continuous_are(A, B, np.eye(2), np.eye(1))
+    w = np.array(ps["weights"])
+    np.testing.assert_allclose(w[1:], [2 * P[0, 1], P[1, 1]], rtol=2e-2)
+    # the searched policy is the applied one (policy_search_until unset: the whole run)
+    x, u = res.trajectory.x, res.trajectory.u
+    for j in (0, len(u) // 2):
+        s = (w[1] * x[j, 0] + 2 * w[2] * x[j, 1]) / (2 * 1.0 * 50.0)
+        assert u[j, 0] == pytest.approx(-50.0 * np.tanh(s), rel=1e-9, abs=1e-12)
+    # every experiment is charged to the data time
+    assert ps["plant_time_s"] == ps["evaluations"] * 8 * 10.0
+    assert res.metrics["data_collection_time"] > ps["plant_time_s"]
+    json.dumps(res.summary())
+
+
+def test_until_hands_over_to_the_critic() -> None:
+    res = run_scenario(_scenario(policy_search_until=0.0, policy_search_iterations=2))
+    w = np.array(res.metrics["policy_search"]["weights"])
+    x, u = res.trajectory.x, res.trajectory.u
+    s = (w[1] * x[0, 0] + 2 * w[2] * x[0, 1]) / 100.0
+    assert abs(u[0, 0] + 50.0 * np.tanh(s)) > 1e-6  # the critic's (probed) policy acts at t = 0
+    # after the probing ends (T_E < horizon) the applied input is the critic's policy û
+    assert res.trajectory.t[-2] > res.design.T_E
+    assert u[-1, 0] == res.trajectory.u_learned[-1, 0]
+
+
+@pytest.mark.parametrize(
+    ("learner", "match"),
+    [
+        ({"data": "online"}, "needs learner.data = 'bank'"),
+        ({"policy_search_horizon": 1.005}, "whole number of learner.policy_search_dt"),
+        ({"policy_search_starts": 0}, "policy_search_starts"),
+    ],
+)
+def test_inconsistent_search_settings_are_refused(learner: dict, match: str) -> None:
+    with pytest.raises(ValidationError, match=match):
+        _scenario(**learner)
