@@ -294,7 +294,7 @@ def test_quick_report_has_every_claim_and_design_number(
         assert isinstance(entry["pass"], bool)
     assert len(report["design_numbers"]) == 10
     assert all(e["pass"] for e in report["design_numbers"])
-    assert set(report["claims_by_protocol"]) == {"warm-start", "offline-pi"}
+    assert set(report["claims_by_protocol"]) == {"warm-start", "offline-pi", "policy-search"}
     assert report["quick"] is True
     assert report["wall_time_s"] > 0
     for c in report["claims"]:
@@ -338,9 +338,10 @@ def test_quick_report_shows_the_model_based_references(
         "policy-cost",
         "learned-policy-cost",
         "learned-policy-cost",
+        "learned-policy-cost",
     ]
-    # the critic's basis, + 2 norms; the learned policies of both protocols
-    assert [r["basis_size"] for r in rows[2:]] == [10, 12, 10, 10]
+    # the critic's basis, + 2 norms; the learned policies of the three protocols
+    assert [r["basis_size"] for r in rows[2:]] == [10, 12, 10, 10, 10]
     # the open-loop optimum of ‖x(2.2)‖ converges within the quick iteration budget and shows
     # that the deadline is physically feasible with |u| < ū
     assert rows[0]["converged"]
@@ -349,6 +350,25 @@ def test_quick_report_shows_the_model_based_references(
         assert 0.0 < r["max_abs_u"] < 8.0
         assert r["objective_value"] >= 0.0
     assert "## What the deadline allows (model-based references, not learners)" in md
+
+
+@pytest.mark.slow
+def test_quick_policy_search_protocol_applies_the_searched_policy(
+    quick_run: tuple[Path, dict[str, Any], str],
+) -> None:
+    _, report, md = quick_run
+    runs = [r for r in report["runs"] if r["protocol"] == "policy-search"]
+    for d in DEADLINES:
+        norms = [r["state_norm_at_deadline"] for r in runs if r["deadline"] == d]
+        # the searched policy acts in every method's run; only the critics' weights differ
+        assert len(norms) == len(METHODS)
+        assert max(norms) - min(norms) <= 1e-12 * max(norms)
+        stacks = report["stacks"]
+        # every closed-loop experiment of the search is charged (8 iterations × 16 × 4 s)
+        searched = stacks["policy-search"][str(float(d))]["data_time"]
+        assert searched > 8 * 16 * 4.0
+        assert searched > 100 * stacks["warm-start"][str(float(d))]["data_time"]
+    assert "### The same claims under `policy-search`" in md
 
 
 @pytest.mark.slow

@@ -272,15 +272,23 @@ def plot_exogenous(traj: Trajectory, deadlines: Sequence[float]) -> Figure:
     return fig
 
 
+#: Most curves of a panel whose legend is drawn inside the axes.
+LEGEND_INSIDE_MAX = 5
+
+
 def plot_norm_comparison(
     panels: Sequence[NormPanel], *, r_x: float, ymin: float | None = None
 ) -> Figure:
     """‖x‖ on a log scale, several curves per panel, with ``r_x`` and ``T_p`` marked.
 
-    ``ymin``: lower end of the axis (curves that go below it leave the plot there).
+    ``ymin``: lower end of the axis (curves that go below it leave the plot there). With more
+    than :data:`LEGEND_INSIDE_MAX` curves in a panel the legend goes to the right of the axes,
+    so that it does not hide the curves.
     """
+    outside = any(len(curves) > LEGEND_INSIDE_MAX for _, _, curves in panels)
+    width = 5 * len(panels) + (4 if outside else 0)
     fig, axes = plt.subplots(
-        1, len(panels), figsize=(5 * len(panels), 3.8), squeeze=False, constrained_layout=True
+        1, len(panels), figsize=(width, 3.8), squeeze=False, constrained_layout=True
     )
     for j, (title, deadline, curves) in enumerate(panels):
         ax = axes[0, j]
@@ -294,7 +302,10 @@ def plot_norm_comparison(
         ax.set_title(title)
         ax.set_xlabel("time [s]")
         ax.set_ylabel(r"$\|x\|$ [state units]")
-        ax.legend(fontsize=7)
+        if outside:
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+        else:
+            ax.legend(fontsize=7)
     return fig
 
 

@@ -250,11 +250,13 @@ SEPARATE_SOURCE = "measured separately (see issue notes)"
 
 @dataclass(frozen=True)
 class Protocol:
-    """A data protocol: updates of ``scenario.learner`` on top of the built-in scenario."""
+    """A data protocol: updates of ``scenario.learner`` (and ``scenario.basis``) on top of the
+    built-in scenario."""
 
     name: str
     description: str
     learner: Mapping[str, Any]
+    basis: Mapping[str, Any] = field(default_factory=dict)
 
 
 PROTOCOLS: dict[str, Protocol] = {
@@ -272,6 +274,15 @@ PROTOCOLS: dict[str, Protocol] = {
         "rounds converged",
         {},
     ),
+    "policy-search": Protocol(
+        "policy-search",
+        "named variant, not the paper's protocol: the warm start, then measured-cost policy "
+        "search (`ptirl.learner.search`: at most 100 L-BFGS-B iterations, each cost measured "
+        "on 16 controlled 4 s experiments from Ω, no f) on the same quadratic basis; the "
+        "searched policy acts for the whole run while the online critic learns alongside, "
+        "because the critic's own fixed point is a worse policy (docs/results.md)",
+        {"policy_iterations": 0, "policy_search_iterations": 100},
+    ),
 }
 #: The protocol of the headline claims, chosen before measuring: the paper's claims 2, 7 and
 #: 8 are about what the critic law does while it learns; under ``"offline-pi"`` the law
@@ -282,6 +293,7 @@ HEADLINE_PROTOCOL = "warm-start"
 #: Coarser settings of ``--quick`` (CI smoke test): the numbers are not the reproduction's.
 QUICK_LEARNER = {"bank_windows": 250, "warm_start_rounds": 1}
 QUICK_PI_ROUNDS = 1
+QUICK_SEARCH_ITERATIONS = 8
 QUICK_SIMULATION = {"horizon": 10.0, "dt": 2e-3}
 
 #: Design variants run by ``--variants`` at ``T_p = 2.2`` (PT-IRL, nominal x0):
@@ -306,6 +318,11 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     # the basis whose best weights meet claim 3 (see the references): what PI makes of it
     "offline-pi, quadratic + ‖x‖ + ‖x‖^1.5 (the reference's richer basis)": {
         "basis": dict(REFERENCE_NORMS)
+    },
+    # ... and what the measured-cost policy search makes of it (protocol "policy-search")
+    "policy-search, quadratic + ‖x‖ + ‖x‖^1.5": {
+        "learner": dict(PROTOCOLS["policy-search"].learner),
+        "basis": dict(REFERENCE_NORMS),
     },
     # App. B: the Koopman warm start on the manipulator does not certify (2‖P‖c_K > λ_min(Q),
     # `ptirl warmstart paper-tp2.2`), so these proceed without the certificate and say so
@@ -333,10 +350,13 @@ def scenario_for(deadline: float, protocol: str, *, quick: bool = False) -> Scen
     data = base.model_dump()
     data["name"] = f"{base.name}-{protocol}" + ("-quick" if quick else "")
     data["learner"].update(PROTOCOLS[protocol].learner)
+    data["basis"].update(PROTOCOLS[protocol].basis)
     if quick:
         data["learner"].update(QUICK_LEARNER)
         if data["learner"]["policy_iterations"] > 0:
             data["learner"]["policy_iterations"] = QUICK_PI_ROUNDS
+        if data["learner"]["policy_search_iterations"] > 0:
+            data["learner"]["policy_search_iterations"] = QUICK_SEARCH_ITERATIONS
         data["simulation"].update(QUICK_SIMULATION)
     return Scenario.model_validate(data)
 
@@ -1154,17 +1174,35 @@ def _emitter(progress: Progress | None) -> Progress:
     return progress or (lambda msg: None)
 
 
+def _applies_fixed_policy(sc: Scenario) -> bool:
+    """True when a fixed policy acts for the whole run (the searched one), so the frozen-critic
+    run would repeat the online run."""
+    lrn = sc.learner
+    return lrn.policy_search_iterations > 0 and lrn.policy_search_until is None
+
+
 def _deadline_task(
-    deadline: float, quick: bool, progress: Progress | None = None
+    deadline: float,
+    quick: bool,
+    protocols: Sequence[str] | None = None,
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
-    """Everything of one deadline: both protocols, all methods and initial states, the
-    stack and weight facts, the certificates and the frozen-policy runs."""
+    """Everything of one deadline for ``protocols`` (default all, headline first): all
+    methods and initial states, the stack and weight facts, the certificates and the
+    frozen-policy runs."""
     say = _emitter(progress)
     tag = f"T_p = {deadline:g}"
     levels = QUICK_IC_LEVELS if quick else IC_LEVELS
-    protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
-    n_runs = len(levels) + (len(METHODS) - 1) + len(METHODS) * (len(protocols) - 1)
-    n_runs += len(protocols) if math.isclose(deadline, 2.2) and not quick else 0
+    if protocols is None:
+        protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
+    frozen_runs = math.isclose(deadline, 2.2) and not quick
+    n_runs = sum(
+        (len(levels) if p == HEADLINE_PROTOCOL else 1)
+        + len(METHODS)
+        - 1
+        + (frozen_runs and not _applies_fixed_policy(scenario_for(deadline, p, quick=quick)))
+        for p in protocols
+    )
     out: dict[str, Any] = {
         "records": [],
         "stacks": {},
@@ -1230,7 +1268,7 @@ def _deadline_task(
             }
         if protocol == HEADLINE_PROTOCOL and nominal is not None:
             out["certificate"] = certificate_check(prep, nominal.result)
-        if math.isclose(deadline, 2.2) and not quick:
+        if frozen_runs and not _applies_fixed_policy(sc):
             # the policy at the start of the online run, frozen: what online learning adds
             frozen = run_prepared(_frozen(prep))
             done += 1
@@ -1247,6 +1285,21 @@ def _deadline_task(
                 f"{_num(frozen.metrics.get('state_norm_at_deadline'))}"
             )
     return out
+
+
+def _merge_parts(first: dict[str, Any] | None, part: dict[str, Any]) -> dict[str, Any]:
+    """Join two :func:`_deadline_task` results of one deadline (disjoint protocols)."""
+    if first is None:
+        return part
+    return {
+        "records": first["records"] + part["records"],
+        "stacks": {**first["stacks"], **part["stacks"]},
+        "weights": {**first["weights"], **part["weights"]},
+        "certificate": first["certificate"] or part["certificate"],
+        "frozen": first["frozen"] + part["frozen"],
+        "timings": {**first["timings"], **part["timings"]},
+        "design": first["design"] or part["design"],
+    }
 
 
 def _variant_task(name: str, quick: bool, progress: Progress | None = None) -> dict[str, Any]:
@@ -1365,13 +1418,13 @@ def _learned_reference_rows(
     """The learned policies (weights at the start of each protocol's online run, T_p = 2.2)
     on the closed-loop problem of the policy references: their cost on the same footing."""
     spec = REFERENCES["best policy of the critic's basis for the game's cost"]
-    sc = scenario_for(2.2, HEADLINE_PROTOCOL, quick=quick)
-    built = _build(sc)
     rows = []
     for protocol, per in weights.items():
         w = per.get(2.2, {}).get("w_initial")
         if w is None:
             continue
+        sc = scenario_for(2.2, protocol, quick=quick)
+        built = _build(sc)  # each protocol's own basis
         run = evaluate_policy(
             built.plant,
             built.basis,
@@ -1474,8 +1527,12 @@ def reproduce(
     levels = QUICK_IC_LEVELS if quick else IC_LEVELS
     protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
     # Longest first: the deadlines, then REFERENCES_LONGEST_FIRST.
+    # The deadlines run as two tasks each (the named variant apart), so that the second half
+    # of a deadline can overlap the references on two workers.
+    split = [protocols[:2], protocols[2:]] if len(protocols) > 2 else [protocols]
+    deadline_tasks = [(d, part) for part in split for d in DEADLINES]
     tasks: list[tuple[Callable[..., Any], tuple[Any, ...]]] = [
-        *((_deadline_task, (d, quick)) for d in DEADLINES),
+        *((_deadline_task, (d, quick, part)) for d, part in deadline_tasks),
         *((_reference_task, (name, quick)) for name in REFERENCES_LONGEST_FIRST),
     ]
     if variants:
@@ -1489,9 +1546,12 @@ def reproduce(
     )
     with _compilation_cache() as cache:
         results = _run_tasks(tasks, jobs=jobs, cache=cache, say=say)
-    n_fixed = len(DEADLINES) + len(REFERENCES)
-    per_deadline = dict(zip(DEADLINES, results[: len(DEADLINES)], strict=True))
-    by_name = {r["row"]["name"]: r for r in results[len(DEADLINES) : n_fixed]}
+    n_deadline = len(deadline_tasks)
+    n_fixed = n_deadline + len(REFERENCES)
+    per_deadline: dict[float, dict[str, Any]] = {}
+    for (d, _), part_result in zip(deadline_tasks, results[:n_deadline], strict=True):
+        per_deadline[d] = _merge_parts(per_deadline.get(d), part_result)
+    by_name = {r["row"]["name"]: r for r in results[n_deadline:n_fixed]}
     references = [by_name[name] for name in REFERENCES]
     variant_results = results[n_fixed:]
 
@@ -1602,6 +1662,8 @@ def _variant_scenario(update: Mapping[str, Mapping[str, Any]], *, quick: bool) -
     data = base.model_dump()
     for section, values in update.items():
         data[section].update(values)
+    if quick and data["learner"]["policy_search_iterations"] > 0:
+        data["learner"]["policy_search_iterations"] = QUICK_SEARCH_ITERATIONS
     data["name"] = f"{base.name}-variant"
     return Scenario.model_validate(data)
 
@@ -1775,8 +1837,8 @@ def report_markdown(repro: Reproduction, report: Mapping[str, Any] | None = None
         f"Headline protocol: **{head}** — {PROTOCOLS[head].description}. Chosen before "
         "measuring: claims 2, 7 and 8 are about what the critic law does while it learns; under "
         "`offline-pi` the offline policy iteration has already converged on the same stack, so "
-        "every law starts at the fixed point and the law barely matters online. Both protocols "
-        "are reported below.\n"
+        "every law starts at the fixed point and the law barely matters online. The other "
+        "protocols are reported below.\n"
     )
     claims = repro.claims[head]
     n_pass = sum(c["pass"] for c in claims)
@@ -2162,6 +2224,39 @@ def _failure_notes(repro: Reproduction) -> list[str]:
                 else ""
             )
             + physics
+        )
+    search = next(
+        (v for v in repro.variants if v["name"].startswith("policy-search: PT-IRL online")), None
+    )
+    r_x_claim = float(repro.settings["r_x"])
+    if 3 in failing and search is not None and search.get("state_norm_at_2.2") is not None:
+        rich = [
+            v
+            for v in repro.variants
+            if v["name"].startswith("policy-search, ") and v.get("state_norm_at_2.2") is not None
+        ]
+        plant_time = repro.stacks.get("policy-search", {}).get(2.2, {}).get("data_time")
+        notes.append(
+            "Claim 3 under the named variant `policy-search` (a learner of the measured "
+            "closed-loop cost, not of the Bellman projection; no f, but "
+            + (f"{float(plant_time) / 3600:.3g} h" if plant_time else "hours")
+            + " of plant time in experiments before t = 0): ‖x(2.2)‖ = "
+            f"{_num(search['state_norm_at_2.2'])}"
+            + (
+                f", entry {_num(search['entry_time'], '.3g')} s"
+                if search["entry_time"] is not None
+                else ""
+            )
+            + f", so the claim {'passes' if search['state_norm_at_2.2'] < r_x_claim else 'fails'} "
+            "there on the shared quadratic basis."
+            + (
+                " With the norm terms (--variants): "
+                + "; ".join(f"{v['name']}: {_num(v['state_norm_at_2.2'])}" for v in rich)
+                + ". docs/results.md shows how this number moves with the seed of the "
+                "experiments."
+                if rich
+                else ""
+            )
         )
     if failing & {7, 8}:
         notes.append(
