@@ -9,6 +9,9 @@ This script finds the best weights of a basis for the mean cost ∫ Q + U over s
 * both, on the claim's run: nominal x0 under the paper's attack (‖x(2.2)‖, J).
 
     python research/omega_best.py --protocol warm-start --starts 16 --dt 0.004
+
+``--search`` adds the model-free measured-cost policy search (``ptirl.learner.search``) from
+the learned weights on the same Ω problem: the learner's way to the best weights, without f.
 """
 
 import argparse
@@ -17,9 +20,10 @@ import time
 import numpy as np
 
 from ptirl.experiments import runner
-from ptirl.experiments.protocol import sample_ball
+from ptirl.experiments.protocol import closed_loop_costs, sample_ball
 from ptirl.experiments.references import best_policy_weights, evaluate_policy
 from ptirl.experiments.reproduce import REFERENCE_NORMS, scenario_for
+from ptirl.learner.search import measured_cost_search
 from ptirl.signals import ZeroSignal
 
 ap = argparse.ArgumentParser()
@@ -33,6 +37,8 @@ ap.add_argument("--norms", action="store_true", help="the references' richer bas
 ap.add_argument(
     "--no-adversary", action="store_true", help="γa = γd = 1e6 in the learner's game (diagnostic)"
 )
+ap.add_argument("--search", action="store_true", help="also the measured-cost policy search")
+ap.add_argument("--step", type=float, default=0.05, help="its central-difference step")
 args = ap.parse_args()
 
 sc = scenario_for(2.2, args.protocol)
@@ -55,7 +61,17 @@ best = best_policy_weights(
 print(
     f"best over Ω: {best.iterations} iterations, {best.message}, {time.perf_counter() - t0:.0f} s"
 )
-for tag, w in (("learned", prep.weights), ("best over Ω", best.weights)):
+candidates = [("learned", prep.weights), ("best over Ω", best.weights)]
+if args.search:
+    measure = closed_loop_costs(plant, basis, game, x0s, **common)
+    t0 = time.perf_counter()
+    found = measured_cost_search(measure, prep.weights, step=args.step, maxiter=args.maxiter)
+    print(
+        f"search: {found.iterations} iterations, {found.evaluations} measured closed loops, "
+        f"{found.message}, {time.perf_counter() - t0:.0f} s"
+    )
+    candidates.append(("searched", found.weights))
+for tag, w in candidates:
     omega = evaluate_policy(plant, basis, game, x0s, w, attack=zero_a, disturbance=zero_d, **common)
     claim = evaluate_policy(
         plant,

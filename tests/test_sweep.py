@@ -599,3 +599,11 @@ def test_feasibility_figure_keeps_infeasible_marks_of_each_u_bar_apart() -> None
     ticks = fig.axes[0].get_yticks()
     assert np.all(ticks == np.round(ticks))
     plt.close(fig)
+
+
+def test_sweep_refuses_the_policy_search_with_a_clear_message(small: Scenario) -> None:
+    data = small.model_dump()
+    data["learner"]["policy_search_iterations"] = 2
+    sc = Scenario.model_validate(data)
+    with pytest.raises(R.ScenarioError, match="policy_search_iterations = 0"):
+        data_protocol(sc, sc.design.deadline, shared=False, note=lambda msg: None)

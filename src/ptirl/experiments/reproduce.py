@@ -324,6 +324,10 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
         "learner": dict(PROTOCOLS["policy-search"].learner),
         "basis": dict(REFERENCE_NORMS),
     },
+    # why the searched policy keeps acting: the online critic's own fixed point
+    "policy-search, handed to the online critic at t = 0 (policy_search_until = 0)": {
+        "learner": {**PROTOCOLS["policy-search"].learner, "policy_search_until": 0.0}
+    },
     # App. B: the Koopman warm start on the manipulator does not certify (2‖P‖c_K > λ_min(Q),
     # `ptirl warmstart paper-tp2.2`), so these proceed without the certificate and say so
     "Koopman warm start (App. B, uncertified), no PI": {

@@ -576,6 +576,12 @@ def _measure_bank(
             f"ptirl sweep supports learner.warm_start = 'none' or 'quadratic-pi'; "
             f"got {lrn.warm_start!r}"
         )
+    if lrn.policy_search_iterations > 0:
+        raise R.ScenarioError(
+            "ptirl sweep does not run the measured-cost policy search (the searched policy "
+            "acts as an override that the batched loop does not carry); set "
+            "learner.policy_search_iterations = 0, or use ptirl run"
+        )
     rng = np.random.default_rng(sc.seed)
     bank_ctrl = replace(controller, off_policy=lrn.off_policy)
     bank: dict[str, Any] = {"k": k, "n_windows": lrn.bank_windows, "rng": rng}

@@ -1,0 +1,42 @@
+"""Research (not shipped): how the measured-cost policy search's claim-3 number moves with the
+seed of its experiments.
+
+The protocol ``policy-search`` of ``ptirl reproduce`` runs at the scenario's seed 0. The seed
+draws the warm start's banks, the search's 16 start states in Ω and the stack's bank, so it
+changes the objective the search minimises. This script reruns the whole protocol (warm start,
+search, stack, online PT-IRL at T_p = 2.2 s under the paper's attack) for several seeds, on
+the quadratic basis or on quadratic + ‖x‖ + ‖x‖^1.5 (``--norms``).
+
+    python research/policy_search_seeds.py --seeds 0,1,2,3,4 [--norms] [--starts 16]
+"""
+
+import argparse
+import time
+
+from ptirl.experiments import runner
+from ptirl.experiments.reproduce import REFERENCE_NORMS, scenario_for
+from ptirl.experiments.scenario import Scenario
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--seeds", default="0,1,2,3,4")
+ap.add_argument("--norms", action="store_true", help="the references' richer basis")
+ap.add_argument("--starts", type=int, default=16, help="learner.policy_search_starts")
+args = ap.parse_args()
+
+for seed in (int(s) for s in args.seeds.split(",")):
+    data = scenario_for(2.2, "policy-search").model_dump()
+    if args.norms:
+        data["basis"].update(REFERENCE_NORMS)
+    data["learner"]["policy_search_starts"] = args.starts
+    data["seed"] = seed
+    sc = Scenario.model_validate(data)
+    t0 = time.perf_counter()
+    res = runner.run_scenario(sc)
+    m, ps = res.metrics, res.metrics["policy_search"]
+    print(
+        f"seed {seed}: ‖x(2.2)‖ = {m['state_norm_at_deadline']:.4f}, entry {m['entry_time']} s, "
+        f"max|u| = {m['max_abs_u']:.6f}; measured J {ps['start_cost']:.4g} -> {ps['cost']:.4g} "
+        f"in {ps['iterations']} iterations; plant time {ps['plant_time_s'] / 3600:.3g} h; "
+        f"{time.perf_counter() - t0:.0f} s",
+        flush=True,
+    )
