@@ -17,19 +17,24 @@ What is run
       share one :func:`~ptirl.experiments.runner.prepare_scenario` per deadline (the same
       data bank, replay stack, initial weights, signals, bound and horizon); only the online
       critic law differs (``run_prepared(..., critic=...)``).
-    * Two data protocols (:data:`PROTOCOLS`), reported side by side: ``"warm-start"`` (the
+    * Three data protocols (:data:`PROTOCOLS`), reported side by side: ``"warm-start"`` (the
       headline, :data:`HEADLINE_PROTOCOL`) starts every critic law from the data-driven warm
       start (policy iteration with ``λx = 0``) with the stack recorded under that policy, so
       the critic law does the learning online; ``"offline-pi"`` is ``ptirl run``'s default
       (three more policy-iteration rounds with the design's ``λx`` before the run), where the
       offline rounds have already converged on the same stack and the online law has little
-      left to do (run from the nominal x0 only).
+      left to do (run from the nominal x0 only). A third, ``"policy-search"``, is a named
+      variant and not the paper's protocol: the critic weights are learned from the measured
+      closed-loop cost of controlled experiments (:mod:`ptirl.learner.search`), and the
+      searched policy acts for the whole run.
     * At ``T_p = 2.2``, the policy at the start of the online run of each protocol with the
-      critic switched off (what online learning adds). ``variants=True`` (``--variants``)
+      critic switched off (what online learning adds; not for ``"policy-search"``, whose
+      searched policy acts anyway). ``variants=True`` (``--variants``)
       adds the design variants of :data:`VARIANTS`.
 
-The two deadlines are independent and run in two worker processes (``jobs``) when two CPUs
-are available; ``jobs=1`` runs everything in this process.
+The deadlines (each as two tasks: the paper's protocols, and the named variant) and the
+references are independent tasks, run in worker processes (``jobs``) when two CPUs are
+available; ``jobs=1`` runs everything in this process.
 
 Claims (SPEC §2, 1–8) are evaluated by the pure functions :func:`claim_1` … :func:`claim_8`
 on a run table (a list of row dicts, :func:`run_row`), so they can be tested on synthetic
@@ -2254,7 +2259,7 @@ def _failure_notes(repro: Reproduction) -> list[str]:
             + f", so the claim {'passes' if search['state_norm_at_2.2'] < r_x_claim else 'fails'} "
             "there on the shared quadratic basis."
             + (
-                " With the norm terms (--variants): "
+                " Its variants (--variants): "
                 + "; ".join(f"{v['name']}: {_num(v['state_norm_at_2.2'])}" for v in rich)
                 + ". docs/results.md shows how this number moves with the seed of the "
                 "experiments."
