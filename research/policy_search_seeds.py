@@ -31,7 +31,11 @@ for seed in (int(s) for s in args.seeds.split(",")):
     data["seed"] = seed
     sc = Scenario.model_validate(data)
     t0 = time.perf_counter()
-    res = runner.run_scenario(sc)
+    try:
+        res = runner.run_scenario(sc)
+    except (runner.ScenarioError, runner.RunFailed) as exc:  # e.g. an uninformative stack
+        print(f"seed {seed}: stopped before the run: {exc}", flush=True)
+        continue
     m, ps = res.metrics, res.metrics["policy_search"]
     print(
         f"seed {seed}: ‖x(2.2)‖ = {m['state_norm_at_deadline']:.4f}, entry {m['entry_time']} s, "
