@@ -203,6 +203,14 @@ def policy_iteration(
     return w, stack, history
 
 
+def start_states(x0s: Any, n_state: int) -> jax.Array:
+    """``x0s`` as a float64 array of shape ``(n_starts, n_state)`` (one start may be 1-D)."""
+    X0 = jnp.atleast_2d(jnp.asarray(x0s, dtype=jnp.float64))
+    if X0.ndim != 2 or X0.shape[1] != n_state:
+        raise ValueError(f"x0s has shape {X0.shape}; expected (n_starts, {n_state})")
+    return X0
+
+
 def closed_loop_program(
     plant: ControlAffinePlant,
     basis: Any,
@@ -265,9 +273,7 @@ def closed_loop_costs(
     _, closed_loop = closed_loop_program(
         plant, basis, game, _zero(plant.n_input), _zero(plant.n_disturbance), horizon, dt
     )
-    X0 = jnp.atleast_2d(jnp.asarray(x0s, dtype=jnp.float64))
-    if X0.ndim != 2 or X0.shape[1] != plant.n_state:
-        raise ValueError(f"x0s has shape {X0.shape}; expected (n_starts, {plant.n_state})")
+    X0 = start_states(x0s, plant.n_state)
 
     def mean_cost(w: jax.Array) -> jax.Array:
         return jnp.mean(jax.vmap(lambda x0: closed_loop(w, x0)[2])(X0))

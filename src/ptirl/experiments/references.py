@@ -49,7 +49,7 @@ import scipy.optimize
 
 import ptirl._jax  # noqa: F401  (float64)
 from ptirl._checks import check_int, check_positive
-from ptirl.experiments.protocol import closed_loop_program, sample_ball
+from ptirl.experiments.protocol import closed_loop_program, sample_ball, start_states
 from ptirl.game import Game, control_penalty, state_penalty
 from ptirl.plants.base import ControlAffinePlant
 from ptirl.simulate import _rk4  # the simulator's RK4 step, as in experiments.batch
@@ -294,13 +294,6 @@ def lqr_weights(
     return np.asarray(np.linalg.lstsq(Phi, target, rcond=None)[0], dtype=np.float64)
 
 
-def _starts(x0s: Any, n_state: int) -> jax.Array:
-    X0 = jnp.atleast_2d(jnp.asarray(x0s, dtype=jnp.float64))
-    if X0.ndim != 2 or X0.shape[1] != n_state:
-        raise ValueError(f"x0s has shape {X0.shape}; expected (n_starts, {n_state})")
-    return X0
-
-
 def _weights(name: str, weights: Any, basis: Any) -> np.ndarray:
     w = np.asarray(weights, dtype=np.float64)
     if w.shape != (basis.size,):
@@ -345,7 +338,7 @@ def evaluate_policy(
     learned ones), so their costs compare on one problem. Uses f.
     """
     n_steps, closed_loop = closed_loop_program(plant, basis, game, attack, disturbance, horizon, dt)
-    X0 = _starts(x0s, plant.n_state)
+    X0 = start_states(x0s, plant.n_state)
     return _policy_run(closed_loop, n_steps, dt, _weights("weights", weights, basis), X0)
 
 
@@ -371,7 +364,7 @@ def best_policy_weights(
     """
     check_int("maxiter", maxiter, low=1)
     n_steps, closed_loop = closed_loop_program(plant, basis, game, attack, disturbance, horizon, dt)
-    X0 = _starts(x0s, plant.n_state)
+    X0 = start_states(x0s, plant.n_state)
     w_start = (
         lqr_weights(plant, basis, game)
         if weights0 is None

@@ -1205,12 +1205,13 @@ def _deadline_task(
     if protocols is None:
         protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
     frozen_runs = math.isclose(deadline, 2.2) and not quick
+    scenarios = {p: scenario_for(deadline, p, quick=quick) for p in protocols}
     n_runs = sum(
         (len(levels) if p == HEADLINE_PROTOCOL else 1)
         + len(METHODS)
         - 1
-        + (frozen_runs and not _applies_fixed_policy(scenario_for(deadline, p, quick=quick)))
-        for p in protocols
+        + (frozen_runs and not _applies_fixed_policy(sc))
+        for p, sc in scenarios.items()
     )
     out: dict[str, Any] = {
         "records": [],
@@ -1223,7 +1224,7 @@ def _deadline_task(
     }
     done = 0
     for protocol in protocols:
-        sc = scenario_for(deadline, protocol, quick=quick)
+        sc = scenarios[protocol]
         say(f"{tag}, {protocol}: data protocol")
         t0 = time.perf_counter()
         prep = prepare_scenario(sc, progress=_prefixed(say, f"{tag}, {protocol}:   "))

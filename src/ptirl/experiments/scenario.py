@@ -366,17 +366,7 @@ class Scenario(BaseModel):
                 f"simulation.horizon / simulation.dt = {sim.horizon:g} / {sim.dt:g} = {steps:.3g} "
                 f"steps; allowed: at most {MAX_STEPS:.0e}"
             )
-        window_steps = p.window / sim.dt
-        if window_steps > MAX_STEPS:
-            problems.append(
-                f"design.window / simulation.dt = {window_steps:.3g} steps; allowed: at most "
-                f"{MAX_STEPS:.0e}"
-            )
-        elif abs(window_steps - round(window_steps)) > 1e-9 * window_steps:
-            problems.append(
-                f"design.window = {p.window:g} s must be a whole number of "
-                f"simulation.dt = {sim.dt:g} s steps"
-            )
+        problems += _whole_steps("design.window", p.window, "simulation.dt", sim.dt)
         if sim.horizon < p.deadline and not math.isclose(sim.horizon, p.deadline):
             problems.append(
                 f"simulation.horizon = {sim.horizon:g} s is shorter than the deadline "
@@ -397,22 +387,27 @@ class Scenario(BaseModel):
                     "learner.policy_search_iterations > 0 needs learner.data = 'bank' "
                     "(the search's experiments run before the online run, like the bank)"
                 )
-            search_steps = lrn.policy_search_horizon / lrn.policy_search_dt
-            if search_steps > MAX_STEPS:
-                problems.append(
-                    f"learner.policy_search_horizon / learner.policy_search_dt = "
-                    f"{search_steps:.3g} steps; allowed: at most {MAX_STEPS:.0e}"
-                )
-            elif abs(search_steps - round(search_steps)) > 1e-9 * search_steps:
-                problems.append(
-                    f"learner.policy_search_horizon = {lrn.policy_search_horizon:g} s must be a "
-                    f"whole number of learner.policy_search_dt = {lrn.policy_search_dt:g} s steps"
-                )
+            problems += _whole_steps(
+                "learner.policy_search_horizon",
+                lrn.policy_search_horizon,
+                "learner.policy_search_dt",
+                lrn.policy_search_dt,
+            )
         if problems:
             raise PydanticCustomError(
                 "scenario_constraint", "{message}", {"message": "; ".join(problems)}
             )
         return self
+
+
+def _whole_steps(span_key: str, span: float, step_key: str, step: float) -> list[str]:
+    """The problems of a time span that must be a whole number (at most MAX_STEPS) of steps."""
+    steps = span / step
+    if steps > MAX_STEPS:
+        return [f"{span_key} / {step_key} = {steps:.3g} steps; allowed: at most {MAX_STEPS:.0e}"]
+    if abs(steps - round(steps)) > 1e-9 * steps:
+        return [f"{span_key} = {span:g} s must be a whole number of {step_key} = {step:g} s steps"]
+    return []
 
 
 def _paper(deadline: float) -> Scenario:
