@@ -103,6 +103,89 @@ class PreparedScenario:
     timings: dict[str, float]
     warm_start: dict[str, Any] | None = None  # summary of the Koopman warm start, if any
     policy_search: dict[str, Any] | None = None  # summary of the measured-cost search, if any
+    reusable_warm_start: WarmStart | None = None  # the quadratic-pi warm start, for reuse
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """What the data-driven warm start (``learner.warm_start = "quadratic-pi"``) produced,
+    so that other preparations with the same inputs can reuse it instead of recomputing it.
+
+    ``key`` is :func:`warm_start_key` of the scenario it came from; ``rng_state`` the state of
+    the scenario's generator after it (the later banks draw from there); ``data_time`` the
+    plant time it took.
+    """
+
+    weights: np.ndarray
+    rng_state: dict[str, Any]
+    data_time: float
+    key: str
+
+
+#: Scenario fields that the warm start does not read (the later protocol steps, the online
+#: run and the labels): preparations that differ only in these can share one warm start.
+#: The warm start fits with the predefined-time law (:func:`warm_start_critic`), so the
+#: online law and its gain are among them.
+WARM_START_INDEPENDENT: dict[str, tuple[str, ...]] = {
+    "": ("name", "description", "signals"),
+    "game": ("lambda_x",),
+    "learner": (
+        "law",
+        "gain",
+        "policy_iterations",
+        "bank_radius",
+        "sigma_min_source",
+        "policy_search_iterations",
+        "policy_search_starts",
+        "policy_search_horizon",
+        "policy_search_dt",
+        "policy_search_step",
+        "policy_search_until",
+    ),
+    "simulation": ("x0", "horizon", "r_x", "omega_radius"),
+}
+
+
+def warm_start_key(sc: Scenario) -> str:
+    """A fingerprint of everything the warm start of ``sc`` depends on (JSON text): the
+    scenario without the fields of :data:`WARM_START_INDEPENDENT`."""
+    import json
+
+    data = sc.model_dump(mode="json")
+    for section, names in WARM_START_INDEPENDENT.items():
+        target = data if section == "" else data[section]
+        for name in names:
+            target.pop(name, None)
+    return json.dumps(data, sort_keys=True)
+
+
+def warm_start_critic(res: DesignResult) -> CriticLaw:
+    """The law that fits the warm start's policy-iteration rounds: the predefined-time law of
+    the design, whatever the scenario's online law, so that every method of a comparison
+    starts from the same weights (the fit runs to convergence; the two-power law's fixed
+    point is a robust fit, while the least-squares fixed point of the gradient law gives an
+    indefinite quadratic form on the first bank, which is taken with W = 0)."""
+    return PredefinedTimeCritic.from_design(res)
+
+
+def pi_warm_start(
+    sc: Scenario,
+    plant: ControlAffinePlant,
+    bank_ctrl: IRLController,
+    res: DesignResult,
+    w: Any,
+    bank: dict[str, Any],
+) -> Any:
+    """The warm start's rounds: policy iteration on the game with λx = 0, fitted by
+    :func:`warm_start_critic`; returns the weights (``bank["rng"]`` advances)."""
+    lrn = sc.learner
+    # An admissible start from data alone: policy iteration on the game without the
+    # predefined-time penalty (λx = 0), whose value a quadratic basis represents well.
+    warm_ctrl = replace(bank_ctrl, game=build_game(sc, plant, 0.0), critic=warm_start_critic(res))
+    w, _, _ = policy_iteration(
+        plant, warm_ctrl, w, rounds=lrn.warm_start_rounds, radius=lrn.warm_start_radius, **bank
+    )
+    return w
 
 
 class ScenarioError(ValueError):
@@ -492,12 +575,18 @@ def _policy_search(
 
 
 def prepare_scenario(
-    sc: Scenario, *, progress: Callable[[str], None] | None = None
+    sc: Scenario,
+    *,
+    progress: Callable[[str], None] | None = None,
+    warm_start: WarmStart | None = None,
 ) -> PreparedScenario:
     """Everything before the online run: objects, gains and the data protocol.
 
     Raises :class:`ScenarioError` for inputs that cannot run. Several runs (initial states,
-    critic laws) can share one preparation: see :func:`run_prepared`.
+    critic laws) can share one preparation: see :func:`run_prepared`. ``warm_start``: the
+    :attr:`PreparedScenario.reusable_warm_start` of another preparation, used instead of
+    computing it again; the result is the same as without it (its key must equal
+    :func:`warm_start_key` of ``sc``, else :class:`ScenarioError`).
     """
     say = progress or (lambda msg: None)
     timings: dict[str, float] = {}
@@ -511,6 +600,19 @@ def prepare_scenario(
     window_steps = round(params.window / dt)
     k = params.stack_size
     rng = np.random.default_rng(sc.seed)
+    if warm_start is not None:
+        if lrn.warm_start != "quadratic-pi":
+            raise ScenarioError(
+                f"a warm start to reuse was given, but learner.warm_start = {lrn.warm_start!r}; "
+                "only the 'quadratic-pi' warm start is reusable"
+            )
+        if warm_start.key != warm_start_key(sc):
+            raise ScenarioError(
+                "the warm start to reuse comes from a scenario whose warm-start inputs differ "
+                "from this one's (see ptirl.experiments.runner.WARM_START_INDEPENDENT for the "
+                "fields that may differ)"
+            )
+    reusable: WarmStart | None = None
 
     probe = (
         MultiSineProbe(
@@ -561,23 +663,25 @@ def prepare_scenario(
         try:
             if lrn.warm_start == "quadratic-pi":
                 phase = "the warm start (policy iteration with λx = 0)"
-                # An admissible start from data alone: policy iteration on the game without
-                # the predefined-time penalty (λx = 0), whose value a quadratic basis
-                # represents well.
-                say(
-                    f"warm start: {lrn.warm_start_rounds} policy-iteration rounds with λx = 0 "
-                    f"(banks of {lrn.bank_windows} windows in ‖x‖ <= {lrn.warm_start_radius:g})"
-                )
-                warm_ctrl = replace(bank_ctrl, game=build_game(sc, plant, 0.0))
-                w, _, _ = policy_iteration(
-                    plant,
-                    warm_ctrl,
-                    w,
-                    rounds=lrn.warm_start_rounds,
-                    radius=lrn.warm_start_radius,
-                    **bank,
-                )
-                data_time += lrn.warm_start_rounds * lrn.bank_windows * params.window
+                if warm_start is not None:
+                    say("warm start: reused from a preparation with the same inputs")
+                    w = jnp.asarray(warm_start.weights)
+                    rng.bit_generator.state = warm_start.rng_state
+                    reusable = warm_start
+                else:
+                    say(
+                        f"warm start: {lrn.warm_start_rounds} policy-iteration rounds with "
+                        f"λx = 0 (banks of {lrn.bank_windows} windows in "
+                        f"‖x‖ <= {lrn.warm_start_radius:g})"
+                    )
+                    w = pi_warm_start(sc, plant, bank_ctrl, res, w, bank)
+                    reusable = WarmStart(
+                        weights=np.asarray(w),
+                        rng_state=dict(rng.bit_generator.state),
+                        data_time=lrn.warm_start_rounds * lrn.bank_windows * params.window,
+                        key=warm_start_key(sc),
+                    )
+                data_time += reusable.data_time
             elif lrn.warm_start == "koopman":
                 phase = "the Koopman warm start (App. B)"
                 say(
@@ -669,6 +773,7 @@ def prepare_scenario(
         timings=timings,
         warm_start=warm_info,
         policy_search=search_info,
+        reusable_warm_start=reusable,
     )
 
 
@@ -969,6 +1074,26 @@ def koopman_for_scenario(
             f"App. B certificate does not hold on ‖x‖ <= {lrn.warm_start_radius:g}: "
             f"{failed}; {proceed_hint}"
         ) from None
+
+
+def at_deadline(result: RunResult, res: DesignResult) -> RunResult:
+    """The same run with its metrics measured against the deadline of ``res`` (for a run
+    that nothing in depends on the deadline, e.g. a baseline with a fixed gain and cost)."""
+    sc, m = result.scenario, result.metrics
+    metrics = dict(m)
+    if len(result.trajectory.t):
+        metrics.update(
+            compute_metrics(
+                result.trajectory,
+                res,
+                sc.simulation.r_x,
+                sc.design.sigma_req,
+                bank=sc.learner.data == "bank",
+                stack_sigma=(m.get("sigma_min", math.nan), m.get("cond", math.nan)),
+                u_bar=np.asarray(sc.game.u_bar),
+            )
+        )
+    return replace(result, design=res, metrics=metrics)
 
 
 def replace_critic(controller: IRLController, critic: CriticLaw) -> IRLController:

@@ -589,10 +589,7 @@ def _measure_bank(
     data_time = 0.0
     if lrn.warm_start == "quadratic-pi":
         note(f"warm start: {lrn.warm_start_rounds} policy-iteration rounds with λx = 0")
-        warm = replace(bank_ctrl, game=R.build_game(sc, plant, 0.0))
-        w, _, _ = policy_iteration(
-            plant, warm, w, rounds=lrn.warm_start_rounds, radius=lrn.warm_start_radius, **bank
-        )
+        w = R.pi_warm_start(sc, plant, bank_ctrl, res, w, bank)
         data_time += lrn.warm_start_rounds * lrn.bank_windows * params.window
     if lrn.policy_iterations > 0:
         note(f"{lrn.policy_iterations} policy-iteration rounds with λx = {lam:.4g}")
