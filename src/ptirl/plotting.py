@@ -151,6 +151,9 @@ def save_figure(fig: Figure, out: Path, stem: str) -> list[str]:
     """Write ``fig`` as ``stem.png`` (120 dpi) and ``stem.pdf`` into ``out``; close it."""
     names = [f"{stem}.png", f"{stem}.pdf"]
     fig.savefig(out / names[0], dpi=120)
+    # The layout found for the PNG holds for the PDF (same size, in figure units): freezing it
+    # skips a second constrained-layout pass, which costs more than drawing the figure.
+    fig.set_layout_engine("none")
     fig.savefig(out / names[1])
     plt.close(fig)
     return names
