@@ -14,9 +14,14 @@ import pytest
 from ptirl.cli import main
 from ptirl.design import DesignParameters, design
 from ptirl.experiments.reproduce import (
+    BASELINE_DEADLINE,
+    BASELINES,
     DEADLINES,
+    FIXED_TIME_LAMBDA_X,
     IC_LEVELS,
     METHODS,
+    PROTOCOLS,
+    baseline_scenario,
     claim_1,
     claim_2,
     claim_3,
@@ -28,10 +33,12 @@ from ptirl.experiments.reproduce import (
     design_entries,
     evaluate_claims,
     initial_states,
+    scenario_for,
     settling_time,
     sigma_growth,
     weight_path_fraction,
 )
+from ptirl.experiments.runner import warm_start_key
 from ptirl.experiments.scenario import PAPER_X0
 
 ENTRY_KEYS = {"id", "claim", "paper", "measured", "pass"}
@@ -207,6 +214,30 @@ def test_evaluate_claims_gives_eight_entries_in_order() -> None:
 # --------------------------------------------------------------------------- helpers
 
 
+def test_baseline_scenarios_change_only_the_law_and_the_cost() -> None:
+    assert BASELINES["adp-irl"]["game"]["lambda_x"] == 0.0
+    assert BASELINES["fixed-time-irl"]["game"]["lambda_x"] == FIXED_TIME_LAMBDA_X
+    for protocol in PROTOCOLS:
+        pt = scenario_for(BASELINE_DEADLINE, protocol).model_dump()
+        for method, update in BASELINES.items():
+            sc = baseline_scenario(method, protocol)
+            b = sc.model_dump()
+            changed = {
+                (section, key)
+                for section in pt
+                if isinstance(pt[section], dict)
+                for key in pt[section]
+                if pt[section][key] != b[section][key]
+            }
+            assert changed == {(sec, key) for sec, vals in update.items() for key in vals}
+            assert sc.game.lambda_x == update["game"]["lambda_x"]
+            assert sc.learner.law == update["learner"]["law"]
+            # so it can start from PT-IRL's warm start
+            assert warm_start_key(sc) == warm_start_key(scenario_for(BASELINE_DEADLINE, protocol))
+    with pytest.raises(ValueError, match="the baselines are"):
+        baseline_scenario("pt-irl", "warm-start")
+
+
 def test_initial_states_scale_the_nominal_direction() -> None:
     ics = initial_states(PAPER_X0)
     norms = [float(np.linalg.norm(x)) for _, x in ics]
@@ -357,18 +388,56 @@ def test_quick_policy_search_protocol_applies_the_searched_policy(
     quick_run: tuple[Path, dict[str, Any], str],
 ) -> None:
     _, report, md = quick_run
-    runs = [r for r in report["runs"] if r["protocol"] == "policy-search"]
+    stacks = report["stacks"]
     for d in DEADLINES:
-        norms = [r["state_norm_at_deadline"] for r in runs if r["deadline"] == d]
-        # the searched policy acts in every method's run; only the critics' weights differ
-        assert len(norms) == len(METHODS)
-        assert max(norms) - min(norms) <= 1e-12 * max(norms)
-        stacks = report["stacks"]
         # every closed-loop experiment of the search is charged (8 iterations × 16 × 4 s)
         searched = stacks["policy-search"][str(float(d))]["data_time"]
         assert searched > 8 * 16 * 4.0
         assert searched > 100 * stacks["warm-start"][str(float(d))]["data_time"]
+    # each baseline searches on its own cost, and its experiments are charged to it
+    for info in report["settings"]["baselines"].values():
+        own = info["by_protocol"]["policy-search"]
+        assert own["policy_search"]["plant_time_s"] > 8 * 16 * 4.0
+        assert own["data_time"] > own["policy_search"]["plant_time_s"]
     assert "### The same claims under `policy-search`" in md
+
+
+def _run(runs: list[dict[str, Any]], protocol: str, method: str, d: float) -> dict[str, Any]:
+    (row,) = [
+        r
+        for r in runs
+        if r["protocol"] == protocol
+        and r["method"] == method
+        and r["ic"] == "nominal"
+        and math.isclose(r["deadline"], d)
+    ]
+    return row
+
+
+@pytest.mark.slow
+def test_quick_baselines_are_methods_with_their_own_cost(
+    quick_run: tuple[Path, dict[str, Any], str],
+) -> None:
+    _, report, md = quick_run
+    base = report["settings"]["baselines"]
+    assert set(base) == set(BASELINES)
+    runs = report["runs"]
+    for method, info in base.items():
+        assert info["lambda_x"] == BASELINES[method]["game"]["lambda_x"]
+        # the same warm start as PT-IRL's at T_p = 2.2, bit for bit
+        assert info["warm_start_max_abs_difference_to_pt_irl"] == 0.0
+        assert set(info["by_protocol"]) == set(report["protocols"])
+        for protocol in report["protocols"]:
+            r22, r10 = (_run(runs, protocol, method, d) for d in DEADLINES)
+            # one run gives the rows of both deadlines
+            assert (r22["deadline"], r10["deadline"]) == (2.2, 10.0)
+            for key in ("entry_time", "max_abs_u", "final_state_norm"):
+                assert r22[key] == r10[key]
+            assert r22["state_norm_at_deadline"] > r10["state_norm_at_deadline"]
+            # its own cost gives its own closed loop
+            pt = _run(runs, protocol, "pt-irl", 2.2)
+            assert r22["state_norm_at_deadline"] != pt["state_norm_at_deadline"]
+    assert "Largest |ΔW| between a baseline's warm start and PT-IRL's" in md
 
 
 @pytest.mark.slow
@@ -395,9 +464,11 @@ def test_quick_directory_has_a_manifest_that_ptirl_show_verifies(
     assert manifest["command"] == "reproduce"
     assert manifest["status"] == "complete"
     assert manifest["reproduce"]["quick"] is True
-    # every scenario the reproduction ran, one per protocol and deadline, with its hash
-    assert set(manifest["scenarios"]) == {
-        f"{p}@{d:g}" for p in report["claims_by_protocol"] for d in DEADLINES
+    # every scenario the reproduction ran, with its hash: PT-IRL's one per protocol and
+    # deadline, each baseline's one per protocol
+    protocols = report["claims_by_protocol"]
+    assert set(manifest["scenarios"]) == {f"{p}@{d:g}" for p in protocols for d in DEADLINES} | {
+        f"{p}@{m}" for p in protocols for m in BASELINES
     }
     assert len(manifest["scenarios_sha256"]) == 64
     assert {"report.json", "report.md"} <= set(manifest["files"])

@@ -11,12 +11,16 @@ What is run
       scaled (the nominal state itself has ``‖x0‖ = 1.9418 ≈ 1.94`` and is used unscaled as
       the fourth level), for both deadlines (PT-IRL, headline protocol; the paper's
       multi-IC test is PT-IRL's, the baselines start from the nominal x0).
-    * The baselines (docs/baselines.md): fixed-time IRL (the same two-power law with a fixed
-      gain :data:`FIXED_TIME_GAIN`, not derived from a deadline) and conventional ADP-IRL
-      (the normalised-gradient law with the gain :data:`GRADIENT_GAIN`). All three methods
-      share one :func:`~ptirl.experiments.runner.prepare_scenario` per deadline (the same
-      data bank, replay stack, initial weights, signals, bound and horizon); only the online
-      critic law differs (``run_prepared(..., critic=...)``).
+    * The baselines (docs/baselines.md, :data:`BASELINES`), each a method with its own law
+      and its own cost, neither derived from a deadline: fixed-time IRL (the same two-power
+      law with the fixed gain :data:`FIXED_TIME_GAIN`, and the state penalty with the fixed
+      gain :data:`FIXED_TIME_LAMBDA_X`) and conventional ADP-IRL (the normalised-gradient
+      law with the gain :data:`GRADIENT_GAIN` on the quadratic state cost, λx = 0). Each
+      runs every data protocol as its own method: the same warm start (the very weights
+      PT-IRL starts from at T_p = 2.2 s), the same banks' start states, seed, signals, bound
+      and horizon, and its own cost in every window target, policy-iteration round and
+      policy search. Nothing in a baseline depends on T_p, so one run (under the 2.2 s
+      scenario) gives its rows at both deadlines.
     * Three data protocols (:data:`PROTOCOLS`), reported side by side: ``"warm-start"`` (the
       headline, :data:`HEADLINE_PROTOCOL`) starts every critic law from the data-driven warm
       start (policy iteration with ``λx = 0``) with the stack recorded under that policy, so
@@ -32,9 +36,9 @@ What is run
       searched policy acts anyway). ``variants=True`` (``--variants``)
       adds the design variants of :data:`VARIANTS`.
 
-The deadlines (each as two tasks: the paper's protocols, and the named variant) and the
-references are independent tasks, run in worker processes (``jobs``) when two CPUs are
-available; ``jobs=1`` runs everything in this process.
+The deadlines (one task each, the protocols sharing one warm start), the baselines (one
+task, sharing one warm start) and the references are independent tasks, run in worker
+processes (``jobs``) when two CPUs are available; ``jobs=1`` runs everything in this process.
 
 Claims (SPEC §2, 1–8) are evaluated by the pure functions :func:`claim_1` … :func:`claim_8`
 on a run table (a list of row dicts, :func:`run_row`), so they can be tested on synthetic
@@ -77,7 +81,9 @@ from ptirl.experiments.references import (
 from ptirl.experiments.runner import (
     PreparedScenario,
     RunResult,
+    WarmStart,
     _build,
+    at_deadline,
     build_basis,
     entry_time,
     prepare_scenario,
@@ -91,9 +97,12 @@ if TYPE_CHECKING:
     from ptirl.results import ManifestStart
 
 __all__ = [
+    "BASELINES",
+    "BASELINE_DEADLINE",
     "CLAIMS",
     "DEADLINES",
     "FIXED_TIME_GAIN",
+    "FIXED_TIME_LAMBDA_X",
     "GRADIENT_GAIN",
     "HEADLINE_PROTOCOL",
     "IC_LEVELS",
@@ -102,6 +111,7 @@ __all__ = [
     "PROTOCOLS",
     "Protocol",
     "Reproduction",
+    "baseline_scenario",
     "certificate_check",
     "claim_1",
     "claim_2",
@@ -139,6 +149,27 @@ NOMINAL_LEVEL = 1.94
 FIXED_TIME_GAIN = 1.0e3
 #: Gain of the conventional ADP-IRL baseline (normalised gradient on ``½e²``), the same number.
 GRADIENT_GAIN = 1.0e3
+#: State-penalty gain of the fixed-time IRL baseline's cost: the penalty terms
+#: ``κ1‖x‖^{2γ1} + κ2‖x‖^{2ν}`` of Remark cost_induced_fixed_time with a unit gain, one
+#: round number not derived from a deadline (chosen before any baseline was run).
+FIXED_TIME_LAMBDA_X = 1.0
+
+#: The baselines as methods of their own (docs/baselines.md): method -> scenario updates by
+#: section. ADP-IRL's cost is the quadratic state cost ``xᵀQx x`` (λx = 0).
+BASELINES: dict[str, dict[str, dict[str, Any]]] = {
+    "fixed-time-irl": {
+        "learner": {"law": "fixed_time", "gain": FIXED_TIME_GAIN},
+        "game": {"lambda_x": FIXED_TIME_LAMBDA_X},
+    },
+    "adp-irl": {
+        "learner": {"law": "gradient", "gain": GRADIENT_GAIN},
+        "game": {"lambda_x": 0.0},
+    },
+}
+#: The deadline of the scenario the baselines run under. Their gains and costs do not depend
+#: on T_p, so the same run gives their rows at every deadline (``runner.at_deadline``); their
+#: warm start is then bit for bit PT-IRL's at this deadline.
+BASELINE_DEADLINE = 2.2
 
 #: The methods, in table order: key -> label.
 METHODS: dict[str, str] = {
@@ -367,6 +398,18 @@ def scenario_for(deadline: float, protocol: str, *, quick: bool = False) -> Scen
         if data["learner"]["policy_search_iterations"] > 0:
             data["learner"]["policy_search_iterations"] = QUICK_SEARCH_ITERATIONS
         data["simulation"].update(QUICK_SIMULATION)
+    return Scenario.model_validate(data)
+
+
+def baseline_scenario(method: str, protocol: str, *, quick: bool = False) -> Scenario:
+    """The scenario of a baseline (:data:`BASELINES`) under ``protocol``: the
+    :data:`BASELINE_DEADLINE` scenario with the baseline's law, gain and cost."""
+    if method not in BASELINES:
+        raise ValueError(f"method = {method!r}; the baselines are {', '.join(BASELINES)}")
+    data = scenario_for(BASELINE_DEADLINE, protocol, quick=quick).model_dump()
+    for section, values in BASELINES[method].items():
+        data[section].update(values)
+    data["name"] = f"{data['name']}-{method}"
     return Scenario.model_validate(data)
 
 
@@ -1196,9 +1239,9 @@ def _deadline_task(
     protocols: Sequence[str] | None = None,
     progress: Progress | None = None,
 ) -> dict[str, Any]:
-    """Everything of one deadline for ``protocols`` (default all, headline first): all
-    methods and initial states, the stack and weight facts, the certificates and the
-    frozen-policy runs."""
+    """PT-IRL at one deadline for ``protocols`` (default all, headline first): all initial
+    states, the stack and weight facts, the certificates and the frozen-policy runs. The
+    protocols share one warm start (the same inputs give the same weights)."""
     say = _emitter(progress)
     tag = f"T_p = {deadline:g}"
     levels = QUICK_IC_LEVELS if quick else IC_LEVELS
@@ -1208,8 +1251,6 @@ def _deadline_task(
     scenarios = {p: scenario_for(deadline, p, quick=quick) for p in protocols}
     n_runs = sum(
         (len(levels) if p == HEADLINE_PROTOCOL else 1)
-        + len(METHODS)
-        - 1
         + (frozen_runs and not _applies_fixed_policy(sc))
         for p, sc in scenarios.items()
     )
@@ -1221,40 +1262,38 @@ def _deadline_task(
         "frozen": [],
         "timings": {},
         "design": None,
+        "warm_start": None,
     }
     done = 0
+    warm: WarmStart | None = None
     for protocol in protocols:
         sc = scenarios[protocol]
         say(f"{tag}, {protocol}: data protocol")
         t0 = time.perf_counter()
-        prep = prepare_scenario(sc, progress=_prefixed(say, f"{tag}, {protocol}:   "))
+        prep = prepare_scenario(
+            sc, progress=_prefixed(say, f"{tag}, {protocol}:   "), warm_start=warm
+        )
+        warm = warm or prep.reusable_warm_start
         out["timings"][f"prepare {protocol} {deadline:g}"] = time.perf_counter() - t0
         if out["design"] is None:
             out["design"] = prep.design
+        if out["warm_start"] is None and warm is not None:
+            out["warm_start"] = np.asarray(warm.weights).tolist()
         ics = initial_states(sc.simulation.x0, levels)
         if protocol != HEADLINE_PROTOCOL:
             ics = [ic for ic in ics if ic[0] == "nominal"]
         nominal: RunRecord | None = None
-        for method in METHODS:
-            critic = method_critic(method, prep.design)
-            # the multi-IC test is PT-IRL's, as in the paper; the baselines start at nominal x0
-            method_ics = ics if method == "pt-irl" else [ic for ic in ics if ic[0] == "nominal"]
-            for label, x0 in method_ics:
-                result = run_prepared(prep, x0=x0, critic=critic)
-                row = run_row(
-                    result, protocol=protocol, method=method, ic=label, x0=x0, u_bar=sc.game.u_bar
-                )
-                rec = RunRecord(protocol, method, label, x0, result, row)
-                out["records"].append(rec)
-                if method == "pt-irl" and label == "nominal":
-                    nominal = rec
-                done += 1
-                say(
-                    f"{tag}, run {done}/{n_runs}: {protocol}, {METHODS[method]}, {label}: "
-                    f"‖x(T_p)‖ = {_num(row['state_norm_at_deadline'])}, entry "
-                    f"{_num(row['entry_time'])} s, max|u| {_num(row['max_abs_u'], '.6g')}"
-                    + ("" if result.status == "ok" else f" ({result.status})")
-                )
+        for label, x0 in ics:
+            result = run_prepared(prep, x0=x0)
+            row = run_row(
+                result, protocol=protocol, method="pt-irl", ic=label, x0=x0, u_bar=sc.game.u_bar
+            )
+            rec = RunRecord(protocol, "pt-irl", label, x0, result, row)
+            out["records"].append(rec)
+            if label == "nominal":
+                nominal = rec
+            done += 1
+            say(f"{tag}, run {done}/{n_runs}: {protocol}, PT-IRL, {label}: " + _row_line(row))
         smin, cond = prep.stack_sigma
         out["stacks"][protocol] = {
             "sigma_min": _finite(smin),
@@ -1297,19 +1336,84 @@ def _deadline_task(
     return out
 
 
-def _merge_parts(first: dict[str, Any] | None, part: dict[str, Any]) -> dict[str, Any]:
-    """Join two :func:`_deadline_task` results of one deadline (disjoint protocols)."""
-    if first is None:
-        return part
-    return {
-        "records": first["records"] + part["records"],
-        "stacks": {**first["stacks"], **part["stacks"]},
-        "weights": {**first["weights"], **part["weights"]},
-        "certificate": first["certificate"] or part["certificate"],
-        "frozen": first["frozen"] + part["frozen"],
-        "timings": {**first["timings"], **part["timings"]},
-        "design": first["design"] or part["design"],
-    }
+def _row_line(row: Mapping[str, Any]) -> str:
+    """A run's progress line: its deadline numbers."""
+    return (
+        f"‖x(T_p)‖ = {_num(row['state_norm_at_deadline'])}, entry {_num(row['entry_time'])} s, "
+        f"max|u| {_num(row['max_abs_u'], '.6g')}"
+        + ("" if row["status"] == "ok" else f" ({row['status']})")
+    )
+
+
+def _baselines_task(
+    methods: Sequence[str],
+    quick: bool,
+    protocols: Sequence[str] | None = None,
+    progress: Progress | None = None,
+) -> dict[str, dict[str, Any]]:
+    """The baselines ``methods`` (of :data:`BASELINES`) under each of ``protocols`` (default
+    all): each one's own data protocol from one shared warm start, one run from the nominal
+    x0, and its rows at every deadline of :data:`DEADLINES` from that run."""
+    say = _emitter(progress)
+    if protocols is None:
+        protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
+    designs = {d: _build(scenario_for(d, HEADLINE_PROTOCOL, quick=quick)).design for d in DEADLINES}
+    warm: WarmStart | None = None
+    results = {}
+    for method in methods:
+        results[method], warm = _baseline(method, quick, protocols, designs, warm, say)
+    return results
+
+
+def _baseline(
+    method: str,
+    quick: bool,
+    protocols: Sequence[str],
+    designs: Mapping[float, DesignResult],
+    warm: WarmStart | None,
+    say: Progress,
+) -> tuple[dict[str, Any], WarmStart | None]:
+    """One baseline of :func:`_baselines_task`; returns its results and the warm start."""
+    label = METHODS[method]
+    out: dict[str, Any] = {"records": [], "info": {}, "timings": {}, "warm_start": None}
+    for protocol in protocols:
+        sc = baseline_scenario(method, protocol, quick=quick)
+        say(f"{label}, {protocol}: its own data protocol (λx = {sc.game.lambda_x:g})")
+        t0 = time.perf_counter()
+        try:
+            prep = prepare_scenario(
+                sc, progress=_prefixed(say, f"{label}, {protocol}:   "), warm_start=warm
+            )
+        except (ValueError, RuntimeError) as exc:  # e.g. an uninformative stack
+            reason = " ".join(str(exc).split())
+            say(f"{label}, {protocol}: stopped before the run: {reason}")
+            out["info"][protocol] = {"stopped": reason}
+            continue
+        warm = warm or prep.reusable_warm_start
+        if out["warm_start"] is None and warm is not None:
+            out["warm_start"] = np.asarray(warm.weights).tolist()
+        out["timings"][f"prepare {protocol} {method}"] = time.perf_counter() - t0
+        x0 = np.asarray(sc.simulation.x0, dtype=float)
+        result = run_prepared(prep, x0=x0)
+        smin, cond = prep.stack_sigma
+        out["info"][protocol] = {
+            "law": sc.learner.law,
+            "gain": sc.learner.gain,
+            "lambda_x": float(sc.game.lambda_x),
+            "sigma_min": _finite(smin),
+            "cond": _finite(cond),
+            "data_time": float(prep.data_time),
+            "w_initial": np.asarray(prep.weights).tolist(),
+            "policy_search": prep.policy_search,
+        }
+        for d in DEADLINES:
+            res_d = at_deadline(result, designs[d])
+            row = run_row(
+                res_d, protocol=protocol, method=method, ic="nominal", x0=x0, u_bar=sc.game.u_bar
+            )
+            out["records"].append(RunRecord(protocol, method, "nominal", x0, res_d, row))
+            say(f"{label}, {protocol}, T_p = {d:g}: " + _row_line(row))
+    return out, warm
 
 
 def _variant_task(name: str, quick: bool, progress: Progress | None = None) -> dict[str, Any]:
@@ -1536,13 +1640,12 @@ def reproduce(
     jobs = default_jobs() if jobs is None else max(1, int(jobs))
     levels = QUICK_IC_LEVELS if quick else IC_LEVELS
     protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
-    # Longest first: the deadlines, then REFERENCES_LONGEST_FIRST.
-    # The deadlines run as two tasks each (the named variant apart), so that the second half
-    # of a deadline can overlap the references on two workers.
-    split = [protocols[:2], protocols[2:]] if len(protocols) > 2 else [protocols]
-    deadline_tasks = [(d, part) for part in split for d in DEADLINES]
+    # Longest first: the baselines (one task, so one warm start), the deadlines, then
+    # REFERENCES_LONGEST_FIRST.
+    baselines = tuple(BASELINES)
     tasks: list[tuple[Callable[..., Any], tuple[Any, ...]]] = [
-        *((_deadline_task, (d, quick, part)) for d, part in deadline_tasks),
+        (_baselines_task, (baselines, quick, protocols)),
+        *((_deadline_task, (d, quick, protocols)) for d in DEADLINES),
         *((_reference_task, (name, quick)) for name in REFERENCES_LONGEST_FIRST),
     ]
     if variants:
@@ -1556,11 +1659,10 @@ def reproduce(
     )
     with _compilation_cache() as cache:
         results = _run_tasks(tasks, jobs=jobs, cache=cache, say=say)
-    n_deadline = len(deadline_tasks)
+    n_deadline = 1 + len(DEADLINES)
     n_fixed = n_deadline + len(REFERENCES)
-    per_deadline: dict[float, dict[str, Any]] = {}
-    for (d, _), part_result in zip(deadline_tasks, results[:n_deadline], strict=True):
-        per_deadline[d] = _merge_parts(per_deadline.get(d), part_result)
+    baseline_results = results[0]
+    per_deadline = dict(zip(DEADLINES, results[1:n_deadline], strict=True))
     by_name = {r["row"]["name"]: r for r in results[n_deadline:n_fixed]}
     references = [by_name[name] for name in REFERENCES]
     variant_results = results[n_fixed:]
@@ -1568,7 +1670,10 @@ def reproduce(
     order = {p: i for i, p in enumerate(protocols)}
     m_order = {m: i for i, m in enumerate(METHODS)}
     records = sorted(
-        (rec for d in DEADLINES for rec in per_deadline[d]["records"]),
+        [
+            *(rec for d in DEADLINES for rec in per_deadline[d]["records"]),
+            *(rec for b in baselines for rec in baseline_results[b]["records"]),
+        ],
         key=lambda r: (order[r.protocol], m_order[r.method], r.row["deadline"], r.row["x0_norm"]),
     )
     designs = {d: per_deadline[d]["design"] for d in DEADLINES}
@@ -1582,6 +1687,18 @@ def reproduce(
     timings: dict[str, float] = {}
     for d in DEADLINES:
         timings.update(per_deadline[d]["timings"])
+    for b in baselines:
+        timings.update(baseline_results[b]["timings"])
+    # the baselines start from PT-IRL's warm start at BASELINE_DEADLINE: check it is the same
+    pt_warm = per_deadline[BASELINE_DEADLINE]["warm_start"]
+    warm_gap = {
+        b: (
+            None
+            if pt_warm is None or baseline_results[b]["warm_start"] is None
+            else float(np.max(np.abs(np.subtract(baseline_results[b]["warm_start"], pt_warm))))
+        )
+        for b in baselines
+    }
 
     variant_rows = [row for d in DEADLINES for row in per_deadline[d]["frozen"]]
     for protocol in protocols:
@@ -1633,6 +1750,17 @@ def reproduce(
         f"itself (‖x0‖ = {np.linalg.norm(base.simulation.x0):.4f})",
         "fixed_time_gain": FIXED_TIME_GAIN,
         "gradient_gain": GRADIENT_GAIN,
+        "baselines": {
+            b: {
+                "law": BASELINES[b]["learner"]["law"],
+                "gain": BASELINES[b]["learner"]["gain"],
+                "lambda_x": BASELINES[b]["game"]["lambda_x"],
+                "scenario_deadline": BASELINE_DEADLINE,
+                "warm_start_max_abs_difference_to_pt_irl": warm_gap[b],
+                "by_protocol": baseline_results[b]["info"],
+            }
+            for b in baselines
+        },
         "settle_tolerance": SETTLE_TOL,
         "horizon": base.simulation.horizon,
         "dt": base.simulation.dt,
@@ -2110,11 +2238,47 @@ def report_markdown(repro: Reproduction, report: Mapping[str, Any] | None = None
         add("\n".join(f"- {n}" for n in notes) + "\n")
     add("## Baselines\n")
     add(
-        f"Fixed-time IRL: the two-power law with the fixed gain {FIXED_TIME_GAIN:g}; conventional "
-        f"ADP-IRL: the normalised-gradient law with the gain {GRADIENT_GAIN:g}. Same data bank, "
-        "stack, initial weights, signals, bound and horizon as PT-IRL (one preparation per "
-        "deadline and protocol). See docs/baselines.md.\n"
+        "Each baseline is a method of its own, with a law and a cost that do not depend on "
+        f"T_p. Fixed-time IRL: the two-power law with the fixed gain {FIXED_TIME_GAIN:g} and "
+        f"the state penalty with the fixed gain λx = {FIXED_TIME_LAMBDA_X:g}. Conventional "
+        f"ADP-IRL: the normalised-gradient law with the gain {GRADIENT_GAIN:g} and the quadratic "
+        "state cost xᵀQx x (λx = 0). Each runs every data protocol from PT-IRL's warm start, "
+        "with the same banks' start states, seed, signals, bound and horizon; its window "
+        "targets, policy-iteration rounds and policy search use its own cost. One run (under "
+        f"the T_p = {BASELINE_DEADLINE:g} s scenario) gives its rows at both deadlines. See "
+        "docs/baselines.md.\n"
     )
+    base_info = repro.settings.get("baselines", {})
+    if base_info:
+        gaps = {
+            METHODS[b]: v.get("warm_start_max_abs_difference_to_pt_irl")
+            for b, v in base_info.items()
+        }
+        add(
+            "Largest |ΔW| between a baseline's warm start and PT-IRL's at T_p = "
+            f"{BASELINE_DEADLINE:g} s: "
+            + ", ".join(f"{k} {_num(v)}" for k, v in gaps.items())
+            + ".\n"
+        )
+        add(
+            _md_table(
+                ["method", "protocol", "law", "gain", "λx", "σ_min of stack", "plant time [s]"],
+                [
+                    (
+                        METHODS[b],
+                        protocol,
+                        info.get("law", "—"),
+                        _num(info.get("gain"), ".6g"),
+                        _num(info.get("lambda_x")),
+                        info.get("sigma_min", info.get("stopped")),
+                        _num(info.get("data_time"), ".6g"),
+                    )
+                    for b, v in base_info.items()
+                    for protocol, info in v["by_protocol"].items()
+                ],
+            )
+            + "\n"
+        )
     if rep.get("figures"):
         add("## Figures\n")
         add(", ".join(f"`{f}`" for f in rep["figures"]) + "\n")
@@ -2269,16 +2433,7 @@ def _failure_notes(repro: Reproduction) -> list[str]:
             )
         )
     if failing & {7, 8}:
-        notes.append(
-            "Claims 7 and 8: the three laws give almost the same closed loop. The stack is "
-            "informative from t = 0, every gain is large (α h ≥ 1 per step), and the implicit "
-            "step takes each law to the minimiser of its loss within a few steps. PT-IRL and "
-            "fixed-time IRL share the same loss, so they reach the same weights; the gradient "
-            "law's least-squares minimiser is close to it. Only the deadline-derived gain "
-            "distinguishes PT-IRL, and once learning is faster than the plant it no longer "
-            "matters. The paper's order-of-magnitude gap would need baselines that learn "
-            "slower than T_p, or a different cost (see docs/baselines.md)."
-        )
+        notes.append(_baseline_note(repro))
     if 5 in failing:
         notes.append("Claim 5: at least one initial condition does not enter r_x before 10 s.")
     if 4 in failing:
@@ -2286,6 +2441,58 @@ def _failure_notes(repro: Reproduction) -> list[str]:
     if 1 in failing:
         notes.append("Claim 1: a replay stack is below σ_req.")
     return notes
+
+
+def _baseline_note(repro: Reproduction) -> str:
+    """Claims 7 and 8 in numbers: each protocol's three closed loops at T_p = 2.2 s."""
+    parts, ahead = [], []
+    peaks: list[float] = []
+    for protocol in repro.protocols:
+        recs = {m: repro.record(protocol, m, 2.2) for m in METHODS}
+        if any(r is None for r in recs.values()):
+            continue
+        norm = {m: r.row["state_norm_at_deadline"] for m, r in recs.items() if r is not None}
+        peak = {m: r.row["max_abs_u"] for m, r in recs.items() if r is not None}
+        peaks += [float(peak[b]) for b in BASELINES if peak[b] is not None]
+        parts.append(
+            f"{protocol}: "
+            + ", ".join(
+                f"{METHODS[m]} {_num(norm[m])} (peak |u| {_num(peak[m], '.6g')})" for m in METHODS
+            )
+        )
+        if norm["pt-irl"] and all(
+            norm[b] is not None and norm[b] > norm["pt-irl"] for b in BASELINES
+        ):
+            ahead.append(
+                f"{protocol} ("
+                + ", ".join(f"{_inf(norm[b]) / norm['pt-irl']:.2g}×" for b in BASELINES)
+                + ")"
+            )
+    lam = float(repro.designs[2.2].lambda_x)
+    return (
+        "Claims 7 and 8: the baselines learn their own costs (fixed-time IRL λx = "
+        f"{FIXED_TIME_LAMBDA_X:g}, ADP-IRL λx = 0; PT-IRL λx = {lam:.4g} from the deadline) "
+        "from the same warm start, so the three closed loops differ through the cost, as the "
+        "paper's explanation by control effort implies. ‖x(2.2)‖ at T_p = 2.2 s: "
+        + "; ".join(parts)
+        + ". "
+        + (
+            "PT-IRL is ahead of both baselines under "
+            + ", ".join(ahead)
+            + ", short of the 5× (the paper's order of magnitude) the claim asks for. "
+            if ahead
+            else "PT-IRL is ahead of both baselines under no protocol. "
+        )
+        + "Where it is behind, its larger λx asks for a faster loop, and what the quadratic "
+        "critic's Bellman fixed point makes of that cost is a slower one (claims 3 and 6); the "
+        "baselines' costs, with λx ≤ 1, are ones a quadratic value function fits better."
+        + (
+            f" The baselines' peaks are {min(peaks):.3g}–{max(peaks):.3g}, against the paper's "
+            "6–6.5."
+            if peaks
+            else ""
+        )
+    )
 
 
 def reproduction_inputs(repro: Reproduction) -> dict[str, Any]:
@@ -2304,6 +2511,13 @@ def reproduction_inputs(repro: Reproduction) -> dict[str, Any]:
             )
             for protocol in repro.protocols
             for d in DEADLINES
+        }
+        | {
+            f"{protocol}@{method}": baseline_scenario(
+                method, protocol, quick=repro.quick
+            ).model_dump(mode="json")
+            for protocol in repro.protocols
+            for method in BASELINES
         },
     }
 
