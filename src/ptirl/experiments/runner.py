@@ -162,9 +162,10 @@ def warm_start_key(sc: Scenario) -> str:
 def warm_start_critic(res: DesignResult) -> CriticLaw:
     """The law that fits the warm start's policy-iteration rounds: the predefined-time law of
     the design, whatever the scenario's online law, so that every method of a comparison
-    starts from the same weights (the fit runs to convergence; the two-power law's fixed
-    point is a robust fit, while the least-squares fixed point of the gradient law gives an
-    indefinite quadratic form on the first bank, which is taken with W = 0)."""
+    starts from the same weights. The fit runs to convergence. On the first bank, recorded
+    under W = 0 (the uncontrolled plant), the gradient law's least-squares fixed point is an
+    indefinite quadratic form (on the paper's manipulator its loop leaves Ω at t = 0.26 s);
+    the two-power law's rounds give the admissible warm start the shipped runs start from."""
     return PredefinedTimeCritic.from_design(res)
 
 
