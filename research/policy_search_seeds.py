@@ -5,26 +5,33 @@ The protocol ``policy-search`` of ``ptirl reproduce`` runs at the scenario's see
 draws the warm start's banks, the search's 16 start states in Ω and the stack's bank, so it
 changes the objective the search minimises. This script reruns the whole protocol (warm start,
 search, stack, online PT-IRL at T_p = 2.2 s under the paper's attack) for several seeds, on
-the quadratic basis or on quadratic + ‖x‖ + ‖x‖^1.5 (``--norms``).
+the quadratic basis or on quadratic + ‖x‖ + ‖x‖^1.5 (``--norms``). ``--method`` runs a
+baseline of ``ptirl reproduce`` instead (its own law and cost, ``reproduce.BASELINES``), so
+that claim 7's ratio can be read per seed.
 
     python research/policy_search_seeds.py --seeds 0,1,2,3,4 [--norms] [--starts 16]
+        [--method pt-irl|fixed-time-irl|adp-irl]
 """
 
 import argparse
 import time
 
 from ptirl.experiments import runner
-from ptirl.experiments.reproduce import REFERENCE_NORMS, scenario_for
+from ptirl.experiments.reproduce import BASELINES, REFERENCE_NORMS, baseline_scenario, scenario_for
 from ptirl.experiments.scenario import Scenario
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0,1,2,3,4")
 ap.add_argument("--norms", action="store_true", help="the references' richer basis")
 ap.add_argument("--starts", type=int, default=16, help="learner.policy_search_starts")
+ap.add_argument("--method", default="pt-irl", choices=["pt-irl", *BASELINES])
 args = ap.parse_args()
 
 for seed in (int(s) for s in args.seeds.split(",")):
-    data = scenario_for(2.2, "policy-search").model_dump()
+    if args.method == "pt-irl":
+        data = scenario_for(2.2, "policy-search").model_dump()
+    else:
+        data = baseline_scenario(args.method, "policy-search").model_dump()
     if args.norms:
         data["basis"].update(REFERENCE_NORMS)
     data["learner"]["policy_search_starts"] = args.starts
