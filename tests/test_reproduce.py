@@ -438,6 +438,12 @@ def test_quick_baselines_are_methods_with_their_own_cost(
             pt = _run(runs, protocol, "pt-irl", 2.2)
             assert r22["state_norm_at_deadline"] != pt["state_norm_at_deadline"]
     assert "Largest |ΔW| between a baseline's warm start and PT-IRL's" in md
+    # the failure note compares the three closed loops of every protocol, in numbers
+    if not all(c["pass"] for c in report["claims"] if c["id"] in (7, 8)):
+        (note,) = [line for line in md.splitlines() if line.startswith("- Claims 7 and 8:")]
+        for protocol in report["protocols"]:
+            pt = _run(runs, protocol, "pt-irl", 2.2)["state_norm_at_deadline"]
+            assert f"{protocol}: PT-IRL {pt:.3g}" in note
 
 
 @pytest.mark.slow
