@@ -490,3 +490,23 @@ def test_quick_directory_has_a_manifest_that_ptirl_show_verifies(
     (copy / "report.md").write_text("edited\n", encoding="utf-8")
     assert main(["show", str(copy)]) == 2
     assert "report.md" in capsys.readouterr().err
+
+
+def test_a_baseline_whose_protocol_stops_is_reported_not_fatal(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from ptirl.experiments import reproduce as R
+    from ptirl.experiments.runner import ScenarioError
+
+    def stop(sc: Any, **_: Any) -> Any:
+        raise ScenarioError("uninformative replay stack: σ_min = 0.01 < σ_req = 0.03")
+
+    monkeypatch.setattr(R, "prepare_scenario", stop)
+    lines: list[str] = []
+    out = R._baselines_task(("adp-irl",), True, ("warm-start",), lines.append)
+    adp = out["adp-irl"]
+    assert adp["records"] == []
+    assert adp["info"] == {
+        "warm-start": {"stopped": "uninformative replay stack: σ_min = 0.01 < σ_req = 0.03"}
+    }
+    assert any("stopped before the run" in line for line in lines)
