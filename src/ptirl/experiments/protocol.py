@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 import math
 import threading
+import warnings
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -105,6 +106,13 @@ def collect_bank(
     return program(jnp.asarray(x0s, dtype=jnp.float64), state0)
 
 
+#: Implicit steps a critic fit may take. The slowest fit of the paper's protocols, the first
+#: warm-start round (its bank recorded under W = 0) at T_p = 10 s (α_c = 2.9e3), converges
+#: in 6591 steps; 2000, the earlier limit, stopped it 2 % short of its fixed point and made
+#: the warm starts of the two deadlines differ by 0.17 in the weights.
+FIT_MAX_STEPS = 20000
+
+
 @functools.lru_cache(maxsize=16)
 def _fit_program(critic: CriticLaw, dt: float, max_steps: int, tol: float) -> Callable[..., Any]:
     """The compiled fixed-point iteration of :func:`fit_weights` (stack as arguments)."""
@@ -136,12 +144,13 @@ def fit_weights(
     weights: jnp.ndarray,
     *,
     dt: float,
-    max_steps: int = 2000,
+    max_steps: int = FIT_MAX_STEPS,
     tol: float = 1e-10,
 ) -> tuple[jnp.ndarray, int]:
     """Run the critic law on a frozen stack until ``‖ΔW‖∞ ≤ tol (1 + ‖W‖∞)``.
 
-    Returns the weights and the number of implicit steps taken.
+    Returns the weights and the number of implicit steps taken (``max_steps`` when the fit
+    stopped there without converging).
     """
 
     try:
@@ -196,9 +205,17 @@ def policy_iteration(
         raise ValueError("policy iteration needs a critic law; controller.critic is None")
     history = []
     w = jnp.asarray(weights, dtype=jnp.float64)
-    for _ in range(rounds):
+    for i in range(rounds):
         stack = build_stack(plant, controller, w, k=k, n_windows=n_windows, radius=radius, rng=rng)
-        w, _ = fit_weights(controller.critic, stack, w, dt=controller.dt)
+        w, steps = fit_weights(controller.critic, stack, w, dt=controller.dt)
+        if steps >= FIT_MAX_STEPS:
+            warnings.warn(
+                f"policy iteration round {i + 1}: the critic fit stopped after {steps} implicit "
+                "steps without converging; its weights are where it stopped (a larger gain "
+                "converges faster)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         history.append(w)
     return w, stack, history
 

@@ -1699,6 +1699,16 @@ def reproduce(
         )
         for b in baselines
     }
+    # ... and how far that is from PT-IRL's warm start at the other deadline (its fit law's
+    # α_c differs, the fixed point does not): what "nothing in a baseline depends on T_p" costs
+    warm_by_deadline = [per_deadline[d]["warm_start"] for d in DEADLINES]
+    warm_deadline_gap = (
+        None
+        if any(w is None for w in warm_by_deadline)
+        else max(
+            float(np.max(np.abs(np.subtract(w, warm_by_deadline[0])))) for w in warm_by_deadline
+        )
+    )
 
     variant_rows = [row for d in DEADLINES for row in per_deadline[d]["frozen"]]
     for protocol in protocols:
@@ -1761,6 +1771,7 @@ def reproduce(
             }
             for b in baselines
         },
+        "pt_irl_warm_start_max_abs_difference_between_deadlines": warm_deadline_gap,
         "settle_tolerance": SETTLE_TOL,
         "horizon": base.simulation.horizon,
         "dt": base.simulation.dt,
@@ -2254,11 +2265,14 @@ def report_markdown(repro: Reproduction, report: Mapping[str, Any] | None = None
             METHODS[b]: v.get("warm_start_max_abs_difference_to_pt_irl")
             for b, v in base_info.items()
         }
+        between = repro.settings.get("pt_irl_warm_start_max_abs_difference_between_deadlines")
         add(
             "Largest |ΔW| between a baseline's warm start and PT-IRL's at T_p = "
             f"{BASELINE_DEADLINE:g} s: "
             + ", ".join(f"{k} {_num(v)}" for k, v in gaps.items())
-            + ".\n"
+            + f"; between PT-IRL's warm starts at the two deadlines: {_num(between)} (their "
+            "fits differ only in the gain α_c, which moves where the fit stops, not its fixed "
+            "point).\n"
         )
         add(
             _md_table(
