@@ -108,8 +108,8 @@ def collect_bank(
 
 #: Implicit steps a critic fit may take. The slowest fit of the paper's protocols, the first
 #: warm-start round (its bank recorded under W = 0) at T_p = 10 s (α_c = 2.9e3), converges
-#: in 6591 steps; 2000, the earlier limit, stopped it 2 % short of its fixed point and made
-#: the warm starts of the two deadlines differ by 0.17 in the weights.
+#: in 6591 steps; 2000, the earlier limit, stopped it before it converged, and the warm
+#: starts of the two deadlines differed by 0.17 in the weights (2 % of the largest).
 FIT_MAX_STEPS = 20000
 
 
