@@ -510,3 +510,36 @@ def test_a_baseline_whose_protocol_stops_is_reported_not_fatal(
         "warm-start": {"stopped": "uninformative replay stack: σ_min = 0.01 < σ_req = 0.03"}
     }
     assert any("stopped before the run" in line for line in lines)
+
+
+def test_the_claim_7_note_reads_the_numbers_it_reports() -> None:
+    from ptirl.experiments import reproduce as R
+
+    def rec(protocol: str, method: str, norm: float, peak: float) -> Any:
+        row = {"deadline": 2.2, "state_norm_at_deadline": norm, "max_abs_u": peak}
+        return R.RunRecord(protocol, method, "nominal", np.zeros(4), None, row)
+
+    def repro(norms: dict[str, tuple[float, float, float]]) -> Any:
+        records = [
+            rec(p, m, n, 7.0 + i / 10)
+            for p, ns in norms.items()
+            for i, (m, n) in enumerate(zip(METHODS, ns, strict=True))
+        ]
+        d = design(DesignParameters(deadline=2.2))
+        return R.Reproduction(
+            quick=True, headline="warm-start", protocols=tuple(norms), designs={2.2: d},
+            records=records, stacks={}, weights={}, claims={}, design_numbers=[],
+            certificates={}, variants=[], settings={}, wall_time_s=0.0,
+        )  # fmt: skip
+
+    note = R._baseline_note(
+        repro({"warm-start": (0.5, 0.1, 0.2), "policy-search": (0.05, 0.1, 0.15)})
+    )
+    assert "It is behind both under warm-start:" in note
+    assert "ahead of both baselines under policy-search (2×, 3×)" in note
+    assert "the claim asks for 5×" in note
+    assert "The baselines' peaks are 7.1–7.2" in note
+    note = R._baseline_note(repro({"policy-search": (0.01, 0.1, 0.06)}))
+    assert "ahead of both baselines under policy-search (10×, 6×)." in note
+    assert "behind" not in note
+    assert "asks for 5×" not in note

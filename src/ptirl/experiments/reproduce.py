@@ -2459,7 +2459,8 @@ def _failure_notes(repro: Reproduction) -> list[str]:
 
 def _baseline_note(repro: Reproduction) -> str:
     """Claims 7 and 8 in numbers: each protocol's three closed loops at T_p = 2.2 s."""
-    parts, ahead = [], []
+    parts, ahead, behind = [], [], []
+    fivefold = False
     peaks: list[float] = []
     for protocol in repro.protocols:
         recs = {m: repro.record(protocol, m, 2.2) for m in METHODS}
@@ -2474,14 +2475,13 @@ def _baseline_note(repro: Reproduction) -> str:
                 f"{METHODS[m]} {_num(norm[m])} (peak |u| {_num(peak[m], '.6g')})" for m in METHODS
             )
         )
-        if norm["pt-irl"] and all(
-            norm[b] is not None and norm[b] > norm["pt-irl"] for b in BASELINES
-        ):
-            ahead.append(
-                f"{protocol} ("
-                + ", ".join(f"{_inf(norm[b]) / norm['pt-irl']:.2g}×" for b in BASELINES)
-                + ")"
-            )
+        pt = norm["pt-irl"]
+        ratios = [_inf(norm[b]) / pt for b in BASELINES] if pt else []
+        if ratios and min(ratios) > 1.0:
+            ahead.append(f"{protocol} (" + ", ".join(f"{r:.2g}×" for r in ratios) + ")")
+            fivefold = fivefold or min(ratios) >= 5.0
+        elif ratios and max(ratios) < 1.0:
+            behind.append(protocol)
     lam = float(repro.designs[2.2].lambda_x)
     return (
         "Claims 7 and 8: the baselines learn their own costs (fixed-time IRL λx = "
@@ -2493,13 +2493,23 @@ def _baseline_note(repro: Reproduction) -> str:
         + (
             "PT-IRL is ahead of both baselines under "
             + ", ".join(ahead)
-            + ", short of the 5× (the paper's order of magnitude) the claim asks for. "
+            + (
+                "; the claim asks for 5× (the paper reports an order of magnitude). "
+                if not fivefold
+                else ". "
+            )
             if ahead
             else "PT-IRL is ahead of both baselines under no protocol. "
         )
-        + "Where it is behind, its larger λx asks for a faster loop, and what the quadratic "
-        "critic's Bellman fixed point makes of that cost is a slower one (claims 3 and 6); the "
-        "baselines' costs, with λx ≤ 1, are ones a quadratic value function fits better."
+        + (
+            "It is behind both under "
+            + ", ".join(behind)
+            + ": its larger λx asks for a faster loop, and what the critic's Bellman fixed "
+            "point makes of that cost is a slower one (claims 3 and 6), while the baselines' "
+            "costs, with λx ≤ 1, are ones the critic's basis fits better."
+            if behind
+            else ""
+        )
         + (
             f" The baselines' peaks are {min(peaks):.3g}–{max(peaks):.3g}, against the paper's "
             "6–6.5."
