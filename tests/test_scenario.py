@@ -17,6 +17,16 @@ def test_example_file_is_the_builtin_written_out() -> None:
     assert scenario_to_toml(BUILTIN["paper-tp2.2"]) in text, "regenerate examples/scenario.toml"
 
 
+@pytest.mark.parametrize("method", ["adp-irl", "fixed-time-irl"])
+def test_baseline_example_files_are_the_baseline_scenarios(method: str) -> None:
+    from ptirl.experiments.reproduce import baseline_scenario
+
+    path = EXAMPLE.parent / f"{method}.toml"
+    scenario = baseline_scenario(method, "offline-pi")
+    assert load_scenario(path) == scenario
+    assert scenario_to_toml(scenario) in path.read_text(encoding="utf-8"), f"regenerate {path}"
+
+
 @pytest.mark.parametrize("name", sorted(BUILTIN))
 def test_builtins_round_trip_through_toml(name: str, tmp_path: Path) -> None:
     path = tmp_path / "s.toml"

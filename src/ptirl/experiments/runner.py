@@ -702,8 +702,9 @@ def prepare_scenario(
                 bank_ctrl = replace(bank_ctrl, initial_policy=koop.policy, initial_policy_until=0.0)
             if lrn.policy_iterations > 0:
                 phase = "policy iteration"
+                whose = "the design's" if sc.game.lambda_x == "design" else "the scenario's"
                 say(
-                    f"{lrn.policy_iterations} policy-iteration rounds with the design's λx = "
+                    f"{lrn.policy_iterations} policy-iteration rounds with {whose} λx = "
                     f"{game.lambda_x:.4g}"
                 )
                 w, _, _ = policy_iteration(
