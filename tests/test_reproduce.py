@@ -543,3 +543,7 @@ def test_the_claim_7_note_reads_the_numbers_it_reports() -> None:
     assert "ahead of both baselines under policy-search (10×, 6×)." in note
     assert "behind" not in note
     assert "asks for 5×" not in note
+    # behind under the search: no Bellman fixed point to blame
+    note = R._baseline_note(repro({"policy-search": (0.2, 0.1, 0.15)}))
+    assert "It is behind both under policy-search, where every method's policy comes" in note
+    assert "Bellman" not in note

@@ -2483,6 +2483,9 @@ def _baseline_note(repro: Reproduction) -> str:
         elif ratios and max(ratios) < 1.0:
             behind.append(protocol)
     lam = float(repro.designs[2.2].lambda_x)
+    # behind under policy iteration / online learning, or behind under the policy search
+    searched = [p for p in behind if PROTOCOLS[p].learner.get("policy_search_iterations", 0)]
+    bellman = [p for p in behind if p not in searched]
     return (
         "Claims 7 and 8: the baselines learn their own costs (fixed-time IRL λx = "
         f"{FIXED_TIME_LAMBDA_X:g}, ADP-IRL λx = 0; PT-IRL λx = {lam:.4g} from the deadline) "
@@ -2503,15 +2506,22 @@ def _baseline_note(repro: Reproduction) -> str:
         )
         + (
             "It is behind both under "
-            + ", ".join(behind)
+            + ", ".join(bellman)
             + ": its larger λx asks for a faster loop, and what the critic's Bellman fixed "
             "point makes of that cost is a slower one (claims 3 and 6), while the baselines' "
-            "costs, with λx ≤ 1, are ones the critic's basis fits better."
-            if behind
+            "costs, with λx ≤ 1, are ones the critic's basis fits better. "
+            if bellman
             else ""
         )
         + (
-            f" The baselines' peaks are {min(peaks):.3g}–{max(peaks):.3g}, against the paper's "
+            "It is behind both under "
+            + ", ".join(searched)
+            + ", where every method's policy comes from the measured-cost search. "
+            if searched
+            else ""
+        )
+        + (
+            f"The baselines' peaks are {min(peaks):.3g}–{max(peaks):.3g}, against the paper's "
             "6–6.5."
             if peaks
             else ""
