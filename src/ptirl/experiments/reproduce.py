@@ -90,8 +90,6 @@ from ptirl.experiments.runner import (
     run_prepared,
 )
 from ptirl.experiments.scenario import BUILTIN, Scenario
-from ptirl.learner import FixedTimeCritic, GradientCritic, PredefinedTimeCritic
-from ptirl.learner.critic import CriticLaw
 
 if TYPE_CHECKING:
     from ptirl.results import ManifestStart
@@ -126,7 +124,6 @@ __all__ = [
     "evaluate_claims",
     "initial_states",
     "make_figures",
-    "method_critic",
     "report_markdown",
     "reproduce",
     "run_row",
@@ -430,18 +427,6 @@ def initial_states(
         else:
             out.append((f"|x0|={level:.2f}", x_nom * (level / norm)))
     return out
-
-
-def method_critic(method: str, res: DesignResult) -> CriticLaw:
-    """The online critic law of a method; PT-IRL takes ``α_c`` from the design ``res``."""
-    p = res.parameters
-    if method == "pt-irl":
-        return PredefinedTimeCritic.from_design(res)
-    if method == "fixed-time-irl":
-        return FixedTimeCritic(gain=FIXED_TIME_GAIN, gamma1=p.gamma1, gamma2=p.gamma2)
-    if method == "adp-irl":
-        return GradientCritic(gain=GRADIENT_GAIN)
-    raise ValueError(f"method = {method!r}; allowed: {', '.join(METHODS)}")
 
 
 def settling_time(t: np.ndarray, weights: np.ndarray, tol: float = SETTLE_TOL) -> float | None:
@@ -1336,6 +1321,13 @@ def _deadline_task(
     return out
 
 
+def _max_abs_gap(a: Sequence[float] | None, b: Sequence[float] | None) -> float | None:
+    """``max |a − b|`` of two weight vectors, ``None`` when either is missing."""
+    if a is None or b is None:
+        return None
+    return float(np.max(np.abs(np.subtract(a, b))))
+
+
 def _row_line(row: Mapping[str, Any]) -> str:
     """A run's progress line: its deadline numbers."""
     return (
@@ -1691,24 +1683,11 @@ def reproduce(
         timings.update(baseline_results[b]["timings"])
     # the baselines start from PT-IRL's warm start at BASELINE_DEADLINE: check it is the same
     pt_warm = per_deadline[BASELINE_DEADLINE]["warm_start"]
-    warm_gap = {
-        b: (
-            None
-            if pt_warm is None or baseline_results[b]["warm_start"] is None
-            else float(np.max(np.abs(np.subtract(baseline_results[b]["warm_start"], pt_warm))))
-        )
-        for b in baselines
-    }
+    warm_gap = {b: _max_abs_gap(baseline_results[b]["warm_start"], pt_warm) for b in baselines}
     # ... and how far that is from PT-IRL's warm start at the other deadline (its fit law's
     # α_c differs, the fixed point does not): what "nothing in a baseline depends on T_p" costs
-    warm_by_deadline = [per_deadline[d]["warm_start"] for d in DEADLINES]
-    warm_deadline_gap = (
-        None
-        if any(w is None for w in warm_by_deadline)
-        else max(
-            float(np.max(np.abs(np.subtract(w, warm_by_deadline[0])))) for w in warm_by_deadline
-        )
-    )
+    first, last = (per_deadline[d]["warm_start"] for d in (DEADLINES[0], DEADLINES[-1]))
+    warm_deadline_gap = _max_abs_gap(first, last)
 
     variant_rows = [row for d in DEADLINES for row in per_deadline[d]["frozen"]]
     for protocol in protocols:

@@ -21,6 +21,7 @@ Failures, by when they happen:
 
 from __future__ import annotations
 
+import json
 import math
 import time
 import traceback
@@ -149,8 +150,6 @@ WARM_START_INDEPENDENT: dict[str, tuple[str, ...]] = {
 def warm_start_key(sc: Scenario) -> str:
     """A fingerprint of everything the warm start of ``sc`` depends on (JSON text): the
     scenario without the fields of :data:`WARM_START_INDEPENDENT`."""
-    import json
-
     data = sc.model_dump(mode="json")
     for section, names in WARM_START_INDEPENDENT.items():
         target = data if section == "" else data[section]
