@@ -1,0 +1,124 @@
+"""Research (not shipped): the measured-cost policy search with the deadline in its objective.
+
+Question: the game's cost prices the tail near the origin weakly (docs/results.md), so does a
+search that also measures the deadline, ``‖x(t)‖ ≤ r_x`` for ``t ≥ T_p`` (``eq:pointwise_x``,
+the property the design promises), meet claims 3 and 7? Each experiment of the search is
+charged
+
+    ``∫_0^H Q(x) + U(u) dt  +  β ∫_{T_p}^H max(0, ‖x‖/r_x − 1) dt``
+
+(``--form sq`` squares the hinge). Everything else is the shipped ``policy-search`` protocol
+(same starts in Ω, no attack, 4 s, 4 ms, L-BFGS-B on central differences) and the claim's run
+is the report's (nominal x0, the paper's attack and disturbance, online PT-IRL alongside).
+The penalty needs the measured state only, so the learner's boundary holds: no f.
+
+    python research/deadline_search.py --seeds 0,1,2,3,4 --beta 10 [--norms]
+
+Results of the session that wrote it: docs/results.md, "A deadline in the search's objective".
+"""
+
+import argparse
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ptirl.experiments import protocol, runner
+from ptirl.experiments.reproduce import BASELINES, REFERENCE_NORMS, baseline_scenario, scenario_for
+from ptirl.experiments.scenario import Scenario
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--seeds", default="0")
+ap.add_argument("--norms", action="store_true", help="the references' richer basis")
+ap.add_argument("--beta", type=float, default=10.0, help="weight of the deadline term")
+ap.add_argument("--form", default="hinge", choices=["hinge", "sq"])
+ap.add_argument("--method", default="pt-irl", choices=["pt-irl", *BASELINES])
+ap.add_argument(
+    "--check",
+    action="store_true",
+    help="compare the objective with protocol.closed_loop_costs on one central-difference "
+    "batch at the warm start (equal bit for bit when --beta 0), then stop",
+)
+args = ap.parse_args()
+DEADLINE = 2.2
+SHARE: dict = {}
+
+
+def costs_with_deadline(plant, basis, game, x0s, *, horizon, dt, r_x):
+    """``protocol.closed_loop_costs`` plus the measured deadline term."""
+    _, closed_loop = protocol.closed_loop_program(
+        plant,
+        basis,
+        game,
+        protocol._zero(plant.n_input),
+        protocol._zero(plant.n_disturbance),
+        horizon,
+        dt,
+    )
+    X0 = protocol.start_states(x0s, plant.n_state)
+    k0 = round(DEADLINE / dt)
+
+    def inside(w):  # share of the search's starts with ‖x(T_p)‖ <= r_x
+        return jnp.mean(jax.vmap(lambda x0: jnp.linalg.norm(closed_loop(w, x0)[0][k0]))(X0) <= r_x)
+
+    SHARE["fn"] = jax.jit(inside)
+
+    def one(w, x0):
+        xs, _, J = closed_loop(w, x0)
+        excess = jnp.maximum(jnp.linalg.norm(xs[k0:], axis=1) / r_x - 1.0, 0.0)
+        return J + args.beta * jnp.sum(excess if args.form == "hinge" else excess**2) * dt
+
+    batch = jax.jit(jax.vmap(lambda w: jnp.mean(jax.vmap(lambda x0: one(w, x0))(X0))))
+    return lambda W: np.asarray(batch(jnp.asarray(np.atleast_2d(W))), dtype=np.float64)
+
+
+if args.check:
+    data = scenario_for(DEADLINE, "policy-search").model_dump()
+    if args.norms:
+        data["basis"].update(REFERENCE_NORMS)
+    data["learner"]["policy_search_iterations"] = 0
+    sc = Scenario.model_validate(data)
+    prep = runner.prepare_scenario(sc)
+    plant, basis, game = prep.plant, prep.basis, prep.controller.game
+    x0s = protocol.sample_ball(16, plant.n_state, sc.learner.bank_radius, np.random.default_rng(0))
+    common = {"horizon": sc.learner.policy_search_horizon, "dt": sc.learner.policy_search_dt}
+    w = np.asarray(prep.weights)
+    E = sc.learner.policy_search_step * np.eye(w.size)
+    W = np.vstack([w, w + E, w - E])
+    a = protocol.closed_loop_costs(plant, basis, game, x0s, **common)(W)
+    b = costs_with_deadline(plant, basis, game, x0s, **common, r_x=sc.simulation.r_x)(W)
+    print(
+        f"{len(W)} weight vectors: max |difference| = {np.max(np.abs(a - b)):.3g} "
+        f"(beta {args.beta:g})"
+    )
+    raise SystemExit
+
+for seed in (int(s) for s in args.seeds.split(",")):
+    if args.method == "pt-irl":
+        data = scenario_for(DEADLINE, "policy-search").model_dump()
+    else:
+        data = baseline_scenario(args.method, "policy-search").model_dump()
+    if args.norms:
+        data["basis"].update(REFERENCE_NORMS)
+    data["seed"] = seed
+    sc = Scenario.model_validate(data)
+    r_x = sc.simulation.r_x
+    runner.closed_loop_costs = lambda *a, r_x=r_x, **k: costs_with_deadline(*a, **k, r_x=r_x)
+    t0 = time.perf_counter()
+    try:
+        res = runner.run_scenario(sc)
+    except (runner.ScenarioError, runner.RunFailed) as exc:
+        print(f"seed {seed}: stopped before the run: {exc}", flush=True)
+        continue
+    m, ps = res.metrics, res.metrics["policy_search"]
+    norm = m["state_norm_at_deadline"]
+    print(
+        f"seed {seed} (beta {args.beta:g}, {args.form}, {'norms' if args.norms else 'quad'}): "
+        + (f"‖x(2.2)‖ = {norm:.4f}" if norm is not None else f"{res.status}: {res.reason}")
+        + f", entry {m['entry_time']} s, max|u| = {m['max_abs_u']:.6f}; search objective "
+        f"{ps['start_cost']:.4g} -> {ps['cost']:.4g} in {ps['iterations']} iterations; "
+        f"{time.perf_counter() - t0:.0f} s; starts inside r_x at T_p: "
+        f"{float(SHARE['fn'](jnp.asarray(ps['weights']))):.0%}",
+        flush=True,
+    )
