@@ -400,6 +400,10 @@ def test_quick_policy_search_protocol_applies_the_searched_policy(
         assert own["policy_search"]["plant_time_s"] > 8 * 16 * 4.0
         assert own["data_time"] > own["policy_search"]["plant_time_s"]
     assert "### The same claims under `policy-search`" in md
+    claim_3 = next(c for c in report["claims"] if c["id"] == 3)
+    if not claim_3["pass"]:  # the failure note points to the two measured repairs
+        assert "research/deadline_search.py" in md
+        assert "research/search_selection.py" in md
 
 
 def _run(runs: list[dict[str, Any]], protocol: str, method: str, d: float) -> dict[str, Any]:

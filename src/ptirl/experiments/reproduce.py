@@ -2424,6 +2424,11 @@ def _failure_notes(repro: Reproduction) -> list[str]:
                 if rich
                 else ""
             )
+            + " Two model-free repairs were measured and neither makes the pass robust: the "
+            "deadline ‖x‖ ≤ r_x after T_p added to the search's measured objective "
+            "(research/deadline_search.py), and a choice among several searches by the "
+            "share of held-out experiments that meet the deadline "
+            "(research/search_selection.py); see docs/results.md."
         )
     if failing & {7, 8}:
         notes.append(_baseline_note(repro))
