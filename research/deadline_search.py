@@ -12,7 +12,10 @@ charged
 is the report's (nominal x0, the paper's attack and disturbance, online PT-IRL alongside).
 The penalty needs the measured state only, so the learner's boundary holds: no f.
 
-    python research/deadline_search.py --seeds 0,1,2,3,4 --beta 10 [--norms]
+    python research/deadline_search.py --seeds 0,1,2,3,4 --beta 10 [--norms] [--with-attack]
+
+``--with-attack`` is a diagnostic, not a learner: the search's experiments then run under
+the paper's attack and disturbance, the very realisation of the claim's run.
 
 Results of the session that wrote it: docs/results.md, "A deadline in the search's objective".
 """
@@ -27,6 +30,7 @@ import numpy as np
 from ptirl.experiments import protocol, runner
 from ptirl.experiments.reproduce import BASELINES, REFERENCE_NORMS, baseline_scenario, scenario_for
 from ptirl.experiments.scenario import Scenario
+from ptirl.signals import PaperAttack, PaperDisturbance
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0")
@@ -34,6 +38,13 @@ ap.add_argument("--norms", action="store_true", help="the references' richer bas
 ap.add_argument("--beta", type=float, default=10.0, help="weight of the deadline term")
 ap.add_argument("--form", default="hinge", choices=["hinge", "sq"])
 ap.add_argument("--method", default="pt-irl", choices=["pt-irl", *BASELINES])
+ap.add_argument(
+    "--with-attack",
+    action="store_true",
+    help="diagnostic, not a learner: run the search's experiments under the paper's attack "
+    "and disturbance (the test's own realisation), to see whether training without them is "
+    "what makes the searched tails unreliable",
+)
 ap.add_argument(
     "--check",
     action="store_true",
@@ -47,14 +58,12 @@ SHARE: dict = {}
 
 def costs_with_deadline(plant, basis, game, x0s, *, horizon, dt, r_x):
     """``protocol.closed_loop_costs`` plus the measured deadline term."""
+    if args.with_attack:
+        attack, disturbance = PaperAttack(), PaperDisturbance()
+    else:
+        attack, disturbance = protocol._zero(plant.n_input), protocol._zero(plant.n_disturbance)
     _, closed_loop = protocol.closed_loop_program(
-        plant,
-        basis,
-        game,
-        protocol._zero(plant.n_input),
-        protocol._zero(plant.n_disturbance),
-        horizon,
-        dt,
+        plant, basis, game, attack, disturbance, horizon, dt
     )
     X0 = protocol.start_states(x0s, plant.n_state)
     k0 = round(DEADLINE / dt)
@@ -114,7 +123,8 @@ for seed in (int(s) for s in args.seeds.split(",")):
     m, ps = res.metrics, res.metrics["policy_search"]
     norm = m["state_norm_at_deadline"]
     print(
-        f"seed {seed} (beta {args.beta:g}, {args.form}, {'norms' if args.norms else 'quad'}): "
+        f"seed {seed} (beta {args.beta:g}, {args.form}, {'norms' if args.norms else 'quad'}"
+        f"{', with attack' if args.with_attack else ''}): "
         + (f"‖x(2.2)‖ = {norm:.4f}" if norm is not None else f"{res.status}: {res.reason}")
         + f", entry {m['entry_time']} s, max|u| = {m['max_abs_u']:.6f}; search objective "
         f"{ps['start_cost']:.4g} -> {ps['cost']:.4g} in {ps['iterations']} iterations; "
