@@ -82,12 +82,21 @@ def costs_with_deadline(plant, basis, game, x0s, *, horizon, dt, r_x):
     return lambda W: np.asarray(batch(jnp.asarray(np.atleast_2d(W))), dtype=np.float64)
 
 
-if args.check:
-    data = scenario_for(DEADLINE, "policy-search").model_dump()
+def scenario(seed, **learner):
+    """The ``policy-search`` scenario of ``--method`` (and ``--norms``) at ``seed``."""
+    if args.method == "pt-irl":
+        data = scenario_for(DEADLINE, "policy-search").model_dump()
+    else:
+        data = baseline_scenario(args.method, "policy-search").model_dump()
     if args.norms:
         data["basis"].update(REFERENCE_NORMS)
-    data["learner"]["policy_search_iterations"] = 0
-    sc = Scenario.model_validate(data)
+    data["learner"].update(learner)
+    data["seed"] = seed
+    return Scenario.model_validate(data)
+
+
+if args.check:
+    sc = scenario(0, policy_search_iterations=0)
     prep = runner.prepare_scenario(sc)
     plant, basis, game = prep.plant, prep.basis, prep.controller.game
     x0s = protocol.sample_ball(16, plant.n_state, sc.learner.bank_radius, np.random.default_rng(0))
@@ -104,14 +113,7 @@ if args.check:
     raise SystemExit
 
 for seed in (int(s) for s in args.seeds.split(",")):
-    if args.method == "pt-irl":
-        data = scenario_for(DEADLINE, "policy-search").model_dump()
-    else:
-        data = baseline_scenario(args.method, "policy-search").model_dump()
-    if args.norms:
-        data["basis"].update(REFERENCE_NORMS)
-    data["seed"] = seed
-    sc = Scenario.model_validate(data)
+    sc = scenario(seed)
     r_x = sc.simulation.r_x
     runner.closed_loop_costs = lambda *a, r_x=r_x, **k: costs_with_deadline(*a, **k, r_x=r_x)
     t0 = time.perf_counter()

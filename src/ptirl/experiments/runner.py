@@ -175,9 +175,10 @@ def pi_warm_start(
     res: DesignResult,
     w: Any,
     bank: dict[str, Any],
-) -> Any:
+) -> tuple[Any, float]:
     """The warm start's rounds: policy iteration on the game with λx = 0, fitted by
-    :func:`warm_start_critic`; returns the weights (``bank["rng"]`` advances)."""
+    :func:`warm_start_critic`; returns the weights and the plant time its banks took
+    (``bank["rng"]`` advances)."""
     lrn = sc.learner
     # An admissible start from data alone: policy iteration on the game without the
     # predefined-time penalty (λx = 0), whose value a quadratic basis represents well.
@@ -185,7 +186,7 @@ def pi_warm_start(
     w, _, _ = policy_iteration(
         plant, warm_ctrl, w, rounds=lrn.warm_start_rounds, radius=lrn.warm_start_radius, **bank
     )
-    return w
+    return w, lrn.warm_start_rounds * lrn.bank_windows * sc.design.window
 
 
 class ScenarioError(ValueError):
@@ -674,11 +675,11 @@ def prepare_scenario(
                         f"λx = 0 (banks of {lrn.bank_windows} windows in "
                         f"‖x‖ <= {lrn.warm_start_radius:g})"
                     )
-                    w = pi_warm_start(sc, plant, bank_ctrl, res, w, bank)
+                    w, warm_time = pi_warm_start(sc, plant, bank_ctrl, res, w, bank)
                     reusable = WarmStart(
                         weights=np.asarray(w),
                         rng_state=dict(rng.bit_generator.state),
-                        data_time=lrn.warm_start_rounds * lrn.bank_windows * params.window,
+                        data_time=warm_time,
                         key=warm_start_key(sc),
                     )
                 data_time += reusable.data_time

@@ -589,8 +589,8 @@ def _measure_bank(
     data_time = 0.0
     if lrn.warm_start == "quadratic-pi":
         note(f"warm start: {lrn.warm_start_rounds} policy-iteration rounds with λx = 0")
-        w = R.pi_warm_start(sc, plant, bank_ctrl, res, w, bank)
-        data_time += lrn.warm_start_rounds * lrn.bank_windows * params.window
+        w, warm_time = R.pi_warm_start(sc, plant, bank_ctrl, res, w, bank)
+        data_time += warm_time
     if lrn.policy_iterations > 0:
         note(f"{lrn.policy_iterations} policy-iteration rounds with λx = {lam:.4g}")
         w, _, _ = policy_iteration(
