@@ -7,12 +7,16 @@ charged
 
     ``∫_0^H Q(x) + U(u) dt  +  β ∫_{T_p}^H max(0, ‖x‖/r_x − 1) dt``
 
-(``--form sq`` squares the hinge). Everything else is the shipped ``policy-search`` protocol
-(same starts in Ω, no attack, 4 s, 4 ms, L-BFGS-B on central differences) and the claim's run
-is the report's (nominal x0, the paper's attack and disturbance, online PT-IRL alongside).
-The penalty needs the measured state only, so the learner's boundary holds: no f.
+(``--form sq`` squares the hinge; ``--form log`` charges ``β ∫_{T_p}^H log(1 + ‖x‖²/r_x²) dt``
+instead, which weighs each start's relative miss rather than its absolute one: the form the
+``deadline-search`` protocol of ``ptirl reproduce`` ships). Everything else is the shipped
+``policy-search`` protocol (same starts in Ω, no attack, 4 s, 4 ms, L-BFGS-B on central
+differences) and the claim's run is the report's (nominal x0, the paper's attack and
+disturbance, online PT-IRL alongside). The penalty needs the measured state only, so the
+learner's boundary holds: no f.
 
-    python research/deadline_search.py --seeds 0,1,2,3,4 --beta 10 [--norms] [--with-attack]
+    python research/deadline_search.py --seeds 0,1,2,3,4 --beta 10 [--form hinge|sq|log]
+        [--norms] [--with-attack] [--check]
 
 ``--with-attack`` is a diagnostic, not a learner: the search's experiments then run under
 the paper's attack and disturbance, the very realisation of the claim's run.
@@ -36,7 +40,7 @@ ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0")
 ap.add_argument("--norms", action="store_true", help="the references' richer basis")
 ap.add_argument("--beta", type=float, default=10.0, help="weight of the deadline term")
-ap.add_argument("--form", default="hinge", choices=["hinge", "sq"])
+ap.add_argument("--form", default="hinge", choices=["hinge", "sq", "log"])
 ap.add_argument("--method", default="pt-irl", choices=["pt-irl", *BASELINES])
 ap.add_argument(
     "--with-attack",
@@ -49,15 +53,17 @@ ap.add_argument(
     "--check",
     action="store_true",
     help="compare the objective with protocol.closed_loop_costs on one central-difference "
-    "batch at the warm start (equal bit for bit when --beta 0), then stop",
+    "batch at the warm start (equal bit for bit when --beta 0, and for --form log with the "
+    "shipped deadline term of the same weight), then stop",
 )
 args = ap.parse_args()
 DEADLINE = 2.2
 SHARE: dict = {}
 
 
-def costs_with_deadline(plant, basis, game, x0s, *, horizon, dt, r_x):
-    """``protocol.closed_loop_costs`` plus the measured deadline term."""
+def costs_with_deadline(plant, basis, game, x0s, *, horizon, dt, r_x, **shipped):
+    """``protocol.closed_loop_costs`` plus the measured deadline term (the shipped term's
+    keywords, ``shipped``, are ignored: ``--beta`` and ``--form`` set this one)."""
     if args.with_attack:
         attack, disturbance = PaperAttack(), PaperDisturbance()
     else:
@@ -75,7 +81,10 @@ def costs_with_deadline(plant, basis, game, x0s, *, horizon, dt, r_x):
 
     def one(w, x0):
         xs, _, J = closed_loop(w, x0)
-        excess = jnp.maximum(jnp.linalg.norm(xs[k0:], axis=1) / r_x - 1.0, 0.0)
+        z = jnp.linalg.norm(xs[k0:], axis=1) / r_x
+        if args.form == "log":
+            return J + args.beta * jnp.sum(jnp.log1p(z * z)) * dt
+        excess = jnp.maximum(z - 1.0, 0.0)
         return J + args.beta * jnp.sum(excess if args.form == "hinge" else excess**2) * dt
 
     batch = jax.jit(jax.vmap(lambda w: jnp.mean(jax.vmap(lambda x0: one(w, x0))(X0))))
@@ -104,7 +113,10 @@ if args.check:
     w = np.asarray(prep.weights)
     E = sc.learner.policy_search_step * np.eye(w.size)
     W = np.vstack([w, w + E, w - E])
-    a = protocol.closed_loop_costs(plant, basis, game, x0s, **common)(W)
+    shipped = {"deadline": DEADLINE, "r_x": sc.simulation.r_x}
+    if args.form == "log":  # the shipped term (protocol deadline-search)
+        shipped["deadline_weight"] = args.beta
+    a = protocol.closed_loop_costs(plant, basis, game, x0s, **common, **shipped)(W)
     b = costs_with_deadline(plant, basis, game, x0s, **common, r_x=sc.simulation.r_x)(W)
     print(
         f"{len(W)} weight vectors: max |difference| = {np.max(np.abs(a - b)):.3g} "
@@ -114,8 +126,7 @@ if args.check:
 
 for seed in (int(s) for s in args.seeds.split(",")):
     sc = scenario(seed)
-    r_x = sc.simulation.r_x
-    runner.closed_loop_costs = lambda *a, r_x=r_x, **k: costs_with_deadline(*a, **k, r_x=r_x)
+    runner.closed_loop_costs = costs_with_deadline  # the runner passes r_x
     t0 = time.perf_counter()
     try:
         res = runner.run_scenario(sc)

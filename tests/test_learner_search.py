@@ -119,3 +119,76 @@ def test_search_on_measured_cost_finds_the_known_optimal_weights() -> None:
     assert res.cost < res.start_cost
     np.testing.assert_allclose(res.weights[1:], [0.0, 1.0], atol=2e-2)
     assert res.weights[0] == 0.5  # x1² does not enter the policy: no measured slope
+
+
+# ------------------------------------------------ the measured deadline term (deadline-search)
+
+
+def _linear_deadline_measure(dt: float, **deadline):
+    """A stable linear plant under W = 0 (u = 0): ``x(t) = e^{At} x0`` is known in closed form."""
+    from ptirl.plants.linear import LinearPlant
+
+    plant = LinearPlant(A=np.array([[-0.8, 1.0], [-1.0, -0.8]]), B=np.array([[0.0], [1.0]]))
+    game = Game.create(
+        u_bar=5.0, r=1.0, T=np.eye(1), S=np.eye(1), gamma_a=3.0, gamma_d=3.0, Qx=np.eye(2)
+    )
+    starts = np.array([[1.0, -0.5], [0.2, 0.9]])
+    basis = PolynomialBasis(2, degrees=(2,))
+    measure = closed_loop_costs(plant, basis, game, starts, horizon=4.0, dt=dt, **deadline)
+    return measure, plant, starts
+
+
+def test_deadline_term_matches_quadrature_of_the_known_trajectory() -> None:
+    from scipy.integrate import quad
+    from scipy.linalg import expm
+
+    beta, T_p, H, r_x = 10.0, 2.2, 4.0, 0.04
+    _, plant, starts = _linear_deadline_measure(0.01)
+    A = np.asarray(plant.A)
+
+    def rate(t: float, x0: np.ndarray) -> float:
+        z = np.linalg.norm(expm(A * t) @ x0) / r_x
+        return float(np.log1p(z * z))
+
+    exact = beta * float(
+        np.mean([quad(rate, T_p, H, args=(x0,), limit=200, epsabs=1e-12)[0] for x0 in starts])
+    )
+    ends = beta * float(np.mean([rate(T_p, x0) + rate(H, x0) for x0 in starts]))
+    assert exact > 10.0  # the state is still outside r_x after T_p: the term matters
+    w0 = np.zeros((1, 3))  # u = 0: the trajectory is e^{At} x0
+    errs = []
+    for dt in (0.01, 0.005):
+        plain = _linear_deadline_measure(dt)[0](w0)[0]
+        charged = _linear_deadline_measure(dt, deadline=T_p, r_x=r_x, deadline_weight=beta)[0]
+        term = float(charged(w0)[0] - plain)
+        # the rectangle rule over the samples t_k in [T_p, H], both ends included, is the
+        # trapezoid rule plus dt (f(T_p) + f(H)) / 2: take that off and O(dt²) is left
+        errs.append(abs(term - 0.5 * dt * ends - exact))
+        assert abs(term - exact) < dt * ends  # the raw sum is first-order close
+    assert errs[1] < 1e-5 * exact
+    assert 3.5 < errs[0] / errs[1] < 4.5  # second order once the ends are corrected
+
+
+def test_deadline_term_is_absent_at_zero_weight_and_after_the_horizon() -> None:
+    W = np.array([[0.0, 0.0, 0.0], [1.0, 0.2, 0.7]])
+    plain = _linear_deadline_measure(0.01)[0](W)
+    zero = _linear_deadline_measure(0.01, deadline=2.2, r_x=0.04, deadline_weight=0.0)[0](W)
+    late = _linear_deadline_measure(0.01, deadline=5.0, r_x=0.04, deadline_weight=10.0)[0](W)
+    np.testing.assert_array_equal(zero, plain)  # bit for bit: β = 0 is the paper's objective
+    np.testing.assert_array_equal(late, plain)  # T_p after the experiments' end: empty term
+    on = _linear_deadline_measure(0.01, deadline=2.2, r_x=0.04, deadline_weight=10.0)[0](W)
+    assert np.all(on > plain + 1.0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"deadline_weight": -1.0, "deadline": 2.2, "r_x": 0.04}, "deadline_weight"),
+        ({"deadline_weight": float("nan"), "deadline": 2.2, "r_x": 0.04}, "deadline_weight"),
+        ({"deadline_weight": 1.0}, "needs the deadline and r_x"),
+        ({"deadline_weight": 1.0, "deadline": 2.2, "r_x": 0.0}, "r_x"),
+    ],
+)
+def test_deadline_term_refuses_bad_settings(kwargs, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        _linear_deadline_measure(0.01, **kwargs)

@@ -73,3 +73,36 @@ def test_until_hands_over_to_the_critic() -> None:
 def test_inconsistent_search_settings_are_refused(learner: dict, match: str) -> None:
     with pytest.raises(ValidationError, match=match):
         _scenario(**learner)
+
+
+def test_deadline_term_buys_a_faster_loop_after_the_deadline() -> None:
+    # the design promises ‖x(t)‖ <= r_x for t >= T_p; with the term in its measured objective
+    # the search trades cost for a loop that is smaller after T_p on fresh starts too
+    from ptirl.experiments.protocol import closed_loop_costs, sample_ball
+    from ptirl.experiments.runner import prepare_scenario
+
+    plain = run_scenario(_scenario(policy_search_iterations=20))
+    charged = run_scenario(
+        _scenario(policy_search_iterations=20, policy_search_deadline_weight=10.0)
+    )
+    assert plain.metrics["policy_search"]["deadline_weight"] == 0.0
+    assert charged.metrics["policy_search"]["deadline_weight"] == 10.0
+    prep = prepare_scenario(_scenario(policy_search_iterations=0))
+    plant, basis, game = prep.plant, prep.basis, prep.controller.game
+    starts = sample_ball(32, 2, 2.0, np.random.default_rng(123))  # not the search's own
+    common = {"horizon": 10.0, "dt": 0.01, "deadline": 1.0, "r_x": 0.04}
+    cost = closed_loop_costs(plant, basis, game, starts, **common)
+    with_term = closed_loop_costs(plant, basis, game, starts, **common, deadline_weight=1.0)
+    W = np.array(
+        [plain.metrics["policy_search"]["weights"], charged.metrics["policy_search"]["weights"]]
+    )
+    j, total = cost(W), with_term(W)
+    term = total - j
+    assert term[1] < 0.8 * term[0]  # the deadline is met better ...
+    assert j[1] > j[0]  # ... at a price in the game's cost, which the plain search minimises
+
+
+def test_negative_or_infinite_deadline_weights_are_refused() -> None:
+    for bad in (-1.0, float("inf")):
+        with pytest.raises(ValidationError, match="policy_search_deadline_weight"):
+            _scenario(policy_search_deadline_weight=bad)

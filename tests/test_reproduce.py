@@ -16,6 +16,7 @@ from ptirl.design import DesignParameters, design
 from ptirl.experiments.reproduce import (
     BASELINE_DEADLINE,
     BASELINES,
+    DEADLINE_WEIGHT,
     DEADLINES,
     FIXED_TIME_LAMBDA_X,
     IC_LEVELS,
@@ -38,7 +39,7 @@ from ptirl.experiments.reproduce import (
     sigma_growth,
     weight_path_fraction,
 )
-from ptirl.experiments.runner import warm_start_key
+from ptirl.experiments.runner import deadline_term_acts, run_key, warm_start_key
 from ptirl.experiments.scenario import PAPER_X0
 
 ENTRY_KEYS = {"id", "claim", "paper", "measured", "pass"}
@@ -229,13 +230,38 @@ def test_baseline_scenarios_change_only_the_law_and_the_cost() -> None:
                 for key in pt[section]
                 if pt[section][key] != b[section][key]
             }
-            assert changed == {(sec, key) for sec, vals in update.items() for key in vals}
+            assert changed == {
+                (sec, key)
+                for sec, vals in update.items()
+                for key in vals
+                if pt[sec][key] != vals[key]
+            }
+            assert sc.learner.policy_search_deadline_weight == 0.0  # no deadline: no term
             assert sc.game.lambda_x == update["game"]["lambda_x"]
             assert sc.learner.law == update["learner"]["law"]
             # so it can start from PT-IRL's warm start
             assert warm_start_key(sc) == warm_start_key(scenario_for(BASELINE_DEADLINE, protocol))
     with pytest.raises(ValueError, match="the baselines are"):
         baseline_scenario("pt-irl", "warm-start")
+
+
+def test_deadline_search_differs_from_policy_search_only_where_its_term_acts() -> None:
+    plain, dl = (scenario_for(2.2, p) for p in ("policy-search", "deadline-search"))
+    assert dl.learner.policy_search_deadline_weight == DEADLINE_WEIGHT > 0
+    assert deadline_term_acts(dl)
+    assert not deadline_term_acts(plain)
+    assert run_key(dl) != run_key(plain)
+    # T_p = 10 s after the experiments' 4 s: the term is empty, the runs are the same
+    late = scenario_for(10, "deadline-search")
+    assert not deadline_term_acts(late)
+    assert run_key(late) == run_key(scenario_for(10, "policy-search"))
+    for method in BASELINES:  # the baselines have no deadline term under either protocol
+        a, b = (baseline_scenario(method, p) for p in ("policy-search", "deadline-search"))
+        assert a.name != b.name
+        assert run_key(a) == run_key(b)
+    # everything else of the scenario counts
+    other = dl.model_copy(update={"seed": 1})
+    assert run_key(other) != run_key(dl)
 
 
 def test_initial_states_scale_the_nominal_direction() -> None:
@@ -325,7 +351,12 @@ def test_quick_report_has_every_claim_and_design_number(
         assert isinstance(entry["pass"], bool)
     assert len(report["design_numbers"]) == 10
     assert all(e["pass"] for e in report["design_numbers"])
-    assert set(report["claims_by_protocol"]) == {"warm-start", "offline-pi", "policy-search"}
+    assert set(report["claims_by_protocol"]) == {
+        "warm-start",
+        "offline-pi",
+        "policy-search",
+        "deadline-search",
+    }
     assert report["quick"] is True
     assert report["wall_time_s"] > 0
     for c in report["claims"]:
@@ -370,9 +401,10 @@ def test_quick_report_shows_the_model_based_references(
         "learned-policy-cost",
         "learned-policy-cost",
         "learned-policy-cost",
+        "learned-policy-cost",
     ]
-    # the critic's basis, + 2 norms; the learned policies of the three protocols
-    assert [r["basis_size"] for r in rows[2:]] == [10, 12, 10, 10, 10]
+    # the critic's basis, + 2 norms; the learned policies of the four protocols
+    assert [r["basis_size"] for r in rows[2:]] == [10, 12, 10, 10, 10, 10]
     # the open-loop optimum of ‖x(2.2)‖ converges within the quick iteration budget and shows
     # that the deadline is physically feasible with |u| < ū
     assert rows[0]["converged"]
@@ -401,9 +433,31 @@ def test_quick_policy_search_protocol_applies_the_searched_policy(
         assert own["data_time"] > own["policy_search"]["plant_time_s"]
     assert "### The same claims under `policy-search`" in md
     claim_3 = next(c for c in report["claims"] if c["id"] == 3)
-    if not claim_3["pass"]:  # the failure note points to the two measured repairs
-        assert "research/deadline_search.py" in md
+    if not claim_3["pass"]:  # the failure note points to the measured selection repair
         assert "research/search_selection.py" in md
+        pt = _run(report["runs"], "deadline-search", "pt-irl", 2.2)
+        if pt["state_norm_at_deadline"] is not None:  # ... and reports the deadline search
+            assert "Claim 3 under the named variant `deadline-search`" in md
+
+
+@pytest.mark.slow
+def test_quick_deadline_search_reuses_what_its_deadline_term_cannot_change(
+    quick_run: tuple[Path, dict[str, Any], str],
+) -> None:
+    _, report, md = quick_run
+    runs = report["runs"]
+    keys = ("state_norm_at_deadline", "entry_time", "max_abs_u")
+    # the baselines have no deadline term, and at T_p = 10 s the 4 s experiments end before
+    # the deadline: those runs are the plain search's, bit for bit
+    for method, d in [(m, d) for m in BASELINES for d in DEADLINES] + [("pt-irl", 10.0)]:
+        plain, dl = (_run(runs, p, method, d) for p in ("policy-search", "deadline-search"))
+        assert [dl[k] for k in keys] == [plain[k] for k in keys], (method, d)
+    # at T_p = 2.2 s PT-IRL's search is charged the term: another objective, another policy
+    stacks = report["stacks"]
+    assert stacks["deadline-search"]["2.2"]["data_time"] > 8 * 16 * 4.0
+    plain, dl = (_run(runs, p, "pt-irl", 2.2) for p in ("policy-search", "deadline-search"))
+    assert [dl[k] for k in keys] != [plain[k] for k in keys]
+    assert "### The same claims under `deadline-search`" in md
 
 
 def _run(runs: list[dict[str, Any]], protocol: str, method: str, d: float) -> dict[str, Any]:
@@ -507,7 +561,7 @@ def test_a_baseline_whose_protocol_stops_is_reported_not_fatal(
 
     monkeypatch.setattr(R, "prepare_scenario", stop)
     lines: list[str] = []
-    out = R._baselines_task(("adp-irl",), True, ("warm-start",), lines.append)
+    out = R._baselines_task(("adp-irl",), True, ("warm-start",), progress=lines.append)
     adp = out["adp-irl"]
     assert adp["records"] == []
     assert adp["info"] == {

@@ -271,6 +271,11 @@ def closed_loop_program(
     return n_steps, closed_loop
 
 
+def deadline_sample(deadline: float, dt: float) -> int:
+    """Index of the first sample at ``t ≥ deadline`` on the grid ``t_k = k dt``."""
+    return math.ceil(deadline / dt - 1e-9)
+
+
 def closed_loop_costs(
     plant: ControlAffinePlant,
     basis: Any,
@@ -279,6 +284,9 @@ def closed_loop_costs(
     *,
     horizon: float,
     dt: float,
+    deadline: float | None = None,
+    r_x: float | None = None,
+    deadline_weight: float = 0.0,
 ) -> Callable[[np.ndarray], np.ndarray]:
     """``measure(W)``: the measured closed-loop cost of each row of ``W``, for the learner.
 
@@ -286,14 +294,42 @@ def closed_loop_costs(
     ``horizon`` (no attack, no disturbance, like the bank windows); ``measure`` returns the
     mean ``∫ Q(x) + U(u) dt`` per row, all of them in one compiled, vectorised call. This is
     what :func:`ptirl.learner.search.measured_cost_search` gets: numbers, never ``f``.
+
+    With ``deadline_weight = β > 0`` each experiment is also charged the measured deadline
+    term ``β ∫_{T_p}^{H} log(1 + ‖x‖²/r_x²) dt`` (``T_p = deadline``, ``H = horizon``; the
+    rectangle rule over the samples at ``t ≥ T_p``; empty when ``T_p ≥ H``): the design's
+    promise ``‖x(t)‖ ≤ r_x`` for ``t ≥ T_p`` (``eq:pointwise_x``), priced by the relative
+    miss ``‖x‖/r_x``, so that a start that misses by a factor 2 weighs the same whether it
+    is near ``r_x`` or far from it. It needs the measured state only.
     """
-    _, closed_loop = closed_loop_program(
+    beta = float(deadline_weight)
+    if not (math.isfinite(beta) and beta >= 0.0):
+        raise ValueError(f"deadline_weight = {deadline_weight!r}; allowed: finite and >= 0")
+    n_steps, closed_loop = closed_loop_program(
         plant, basis, game, _zero(plant.n_input), _zero(plant.n_disturbance), horizon, dt
     )
     X0 = start_states(x0s, plant.n_state)
+    if beta > 0.0:
+        if deadline is None or r_x is None:
+            raise ValueError("deadline_weight > 0 needs the deadline and r_x")
+        check_positive("deadline", deadline)
+        check_positive("r_x", r_x)
+        k0 = deadline_sample(deadline, dt)
+
+        def one(w: jax.Array, x0: jax.Array) -> jax.Array:
+            xs, _, cost = closed_loop(w, x0)
+            if k0 > n_steps:  # the experiments end before the deadline
+                return cost
+            z = jnp.linalg.norm(xs[k0:], axis=1) / r_x
+            return cost + beta * jnp.sum(jnp.log1p(z * z)) * dt
+
+    else:
+
+        def one(w: jax.Array, x0: jax.Array) -> jax.Array:
+            return closed_loop(w, x0)[2]
 
     def mean_cost(w: jax.Array) -> jax.Array:
-        return jnp.mean(jax.vmap(lambda x0: closed_loop(w, x0)[2])(X0))
+        return jnp.mean(jax.vmap(lambda x0: one(w, x0))(X0))
 
     batch = jax.jit(jax.vmap(mean_cost))
 

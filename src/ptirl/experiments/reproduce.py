@@ -87,6 +87,7 @@ from ptirl.experiments.runner import (
     build_basis,
     entry_time,
     prepare_scenario,
+    run_key,
     run_prepared,
 )
 from ptirl.experiments.scenario import BUILTIN, Scenario
@@ -154,15 +155,25 @@ FIXED_TIME_LAMBDA_X = 1.0
 #: The baselines as methods of their own (docs/baselines.md): method -> scenario updates by
 #: section. ADP-IRL's cost is the quadratic state cost ``xᵀQx x`` (λx = 0).
 BASELINES: dict[str, dict[str, dict[str, Any]]] = {
+    # no deadline: a protocol's deadline term (``deadline-search``) is not theirs
     "fixed-time-irl": {
-        "learner": {"law": "fixed_time", "gain": FIXED_TIME_GAIN},
+        "learner": {
+            "law": "fixed_time",
+            "gain": FIXED_TIME_GAIN,
+            "policy_search_deadline_weight": 0.0,
+        },
         "game": {"lambda_x": FIXED_TIME_LAMBDA_X},
     },
     "adp-irl": {
-        "learner": {"law": "gradient", "gain": GRADIENT_GAIN},
+        "learner": {"law": "gradient", "gain": GRADIENT_GAIN, "policy_search_deadline_weight": 0.0},
         "game": {"lambda_x": 0.0},
     },
 }
+#: Weight β of the deadline term of the ``deadline-search`` protocol
+#: (``learner.policy_search_deadline_weight``): the round number of the first deadline-term
+#: probe (research/deadline_search.py, a hinge), kept for this form before it was measured.
+#: docs/results.md shows β = 3, 10, 30 and 100.
+DEADLINE_WEIGHT = 10.0
 #: The deadline of the scenario the baselines run under. Their gains and costs do not depend
 #: on T_p, so the same run gives their rows at every deadline (``runner.at_deadline``); their
 #: warm start is then bit for bit PT-IRL's at this deadline.
@@ -316,7 +327,27 @@ PROTOCOLS: dict[str, Protocol] = {
         "because the critic's own fixed point is a worse policy (docs/results.md)",
         {"policy_iterations": 0, "policy_search_iterations": 100},
     ),
+    "deadline-search": Protocol(
+        "deadline-search",
+        "named variant, beyond the paper: `policy-search` with the design's deadline in the "
+        "measured objective, each experiment also charged "
+        f"{DEADLINE_WEIGHT:g} ∫_{{T_p}}^{{4 s}} log(1 + ‖x‖²/r_x²) dt (the promise ‖x‖ ≤ r_x "
+        "after T_p, eq:pointwise_x, priced by the relative miss; no f). At T_p = 10 s the "
+        "experiments end before the deadline, so the term is empty there and the runs are "
+        "`policy-search`'s. The baselines have no deadline and keep the plain search",
+        {
+            "policy_iterations": 0,
+            "policy_search_iterations": 100,
+            "policy_search_deadline_weight": DEADLINE_WEIGHT,
+        },
+    ),
 }
+#: How the T_p = 2.2 s protocols are split into worker tasks (the other deadline runs all of
+#: them in one): the policy-iteration protocols and the searches take about as long.
+DEADLINE_TASK_GROUPS: tuple[tuple[str, ...], ...] = (
+    ("warm-start", "offline-pi"),
+    ("policy-search", "deadline-search"),
+)
 #: The protocol of the headline claims, chosen before measuring: the paper's claims 2, 7 and
 #: 8 are about what the critic law does while it learns; under ``"offline-pi"`` the law
 #: starts at the fixed point of the same stack and has nothing left to learn, so those
@@ -1222,11 +1253,13 @@ def _deadline_task(
     deadline: float,
     quick: bool,
     protocols: Sequence[str] | None = None,
+    warm: WarmStart | None = None,
     progress: Progress | None = None,
 ) -> dict[str, Any]:
     """PT-IRL at one deadline for ``protocols`` (default all, headline first): all initial
     states, the stack and weight facts, the certificates and the frozen-policy runs. The
-    protocols share one warm start (the same inputs give the same weights)."""
+    protocols share one warm start (the same inputs give the same weights): ``warm`` (from
+    :func:`_warm_start_task`), else the first preparation's."""
     say = _emitter(progress)
     tag = f"T_p = {deadline:g}"
     levels = QUICK_IC_LEVELS if quick else IC_LEVELS
@@ -1250,14 +1283,20 @@ def _deadline_task(
         "warm_start": None,
     }
     done = 0
-    warm: WarmStart | None = None
+    preps: dict[str, tuple[str, PreparedScenario]] = {}
     for protocol in protocols:
         sc = scenarios[protocol]
-        say(f"{tag}, {protocol}: data protocol")
         t0 = time.perf_counter()
-        prep = prepare_scenario(
-            sc, progress=_prefixed(say, f"{tag}, {protocol}:   "), warm_start=warm
-        )
+        key = run_key(sc)
+        if key in preps:  # e.g. deadline-search at a deadline after the experiments end
+            say(f"{tag}, {protocol}: the same scenario as {preps[key][0]}; its preparation")
+            prep = preps[key][1]
+        else:
+            say(f"{tag}, {protocol}: data protocol")
+            prep = prepare_scenario(
+                sc, progress=_prefixed(say, f"{tag}, {protocol}:   "), warm_start=warm
+            )
+            preps[key] = (protocol, prep)
         warm = warm or prep.reusable_warm_start
         out["timings"][f"prepare {protocol} {deadline:g}"] = time.perf_counter() - t0
         if out["design"] is None:
@@ -1321,6 +1360,43 @@ def _deadline_task(
     return out
 
 
+def _warm_start_task(
+    deadline: float, quick: bool, progress: Progress | None = None
+) -> WarmStart | None:
+    """The warm start of PT-IRL's headline scenario at ``deadline``, computed once and handed
+    to every task that starts from it (the baselines share the one at
+    :data:`BASELINE_DEADLINE`); reusing it gives the same weights as computing it again."""
+    say = _emitter(progress)
+    prep = prepare_scenario(
+        scenario_for(deadline, HEADLINE_PROTOCOL, quick=quick),
+        progress=_prefixed(say, f"T_p = {deadline:g}, warm start:   "),
+    )
+    return prep.reusable_warm_start
+
+
+def _merge_deadline_parts(parts: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """One deadline's result from its tasks' (:func:`_deadline_task` on disjoint protocols)."""
+    out: dict[str, Any] = {
+        "records": [],
+        "stacks": {},
+        "weights": {},
+        "certificate": None,
+        "frozen": [],
+        "timings": {},
+        "design": None,
+        "warm_start": None,
+    }
+    for part in parts:
+        out["records"] += part["records"]
+        out["frozen"] += part["frozen"]
+        for key in ("stacks", "weights", "timings"):
+            out[key].update(part[key])
+        for key in ("certificate", "design", "warm_start"):
+            if out[key] is None:
+                out[key] = part[key]
+    return out
+
+
 def _max_abs_gap(a: Sequence[float] | None, b: Sequence[float] | None) -> float | None:
     """``max |a − b|`` of two weight vectors, ``None`` when either is missing."""
     if a is None or b is None:
@@ -1341,16 +1417,17 @@ def _baselines_task(
     methods: Sequence[str],
     quick: bool,
     protocols: Sequence[str] | None = None,
+    warm: WarmStart | None = None,
     progress: Progress | None = None,
 ) -> dict[str, dict[str, Any]]:
     """The baselines ``methods`` (of :data:`BASELINES`) under each of ``protocols`` (default
-    all): each one's own data protocol from one shared warm start, one run from the nominal
-    x0, and its rows at every deadline of :data:`DEADLINES` from that run."""
+    all): each one's own data protocol from one shared warm start (``warm``, PT-IRL's at
+    :data:`BASELINE_DEADLINE`, else the first preparation's), one run from the nominal x0,
+    and its rows at every deadline of :data:`DEADLINES` from that run."""
     say = _emitter(progress)
     if protocols is None:
         protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
     designs = {d: _build(scenario_for(d, HEADLINE_PROTOCOL, quick=quick)).design for d in DEADLINES}
-    warm: WarmStart | None = None
     results = {}
     for method in methods:
         results[method], warm = _baseline(method, quick, protocols, designs, warm, say)
@@ -1368,19 +1445,31 @@ def _baseline(
     """One baseline of :func:`_baselines_task`; returns its results and the warm start."""
     label = METHODS[method]
     out: dict[str, Any] = {"records": [], "info": {}, "timings": {}, "warm_start": None}
+    preps: dict[str, tuple[str, PreparedScenario | str]] = {}
     for protocol in protocols:
         sc = baseline_scenario(method, protocol, quick=quick)
-        say(f"{label}, {protocol}: its own data protocol (λx = {sc.game.lambda_x:g})")
         t0 = time.perf_counter()
-        try:
-            prep = prepare_scenario(
-                sc, progress=_prefixed(say, f"{label}, {protocol}:   "), warm_start=warm
-            )
-        except (ValueError, RuntimeError) as exc:  # e.g. an uninformative stack
-            reason = " ".join(str(exc).split())
-            say(f"{label}, {protocol}: stopped before the run: {reason}")
-            out["info"][protocol] = {"stopped": reason}
-            continue
+        key = run_key(sc)
+        if key in preps:  # e.g. deadline-search: the baselines have no deadline term
+            say(f"{label}, {protocol}: the same scenario as {preps[key][0]}; its preparation")
+            known = preps[key][1]
+            if isinstance(known, str):
+                out["info"][protocol] = {"stopped": known}
+                continue
+            prep = known
+        else:
+            say(f"{label}, {protocol}: its own data protocol (λx = {sc.game.lambda_x:g})")
+            try:
+                prep = prepare_scenario(
+                    sc, progress=_prefixed(say, f"{label}, {protocol}:   "), warm_start=warm
+                )
+            except (ValueError, RuntimeError) as exc:  # e.g. an uninformative stack
+                reason = " ".join(str(exc).split())
+                say(f"{label}, {protocol}: stopped before the run: {reason}")
+                out["info"][protocol] = {"stopped": reason}
+                preps[key] = (protocol, reason)
+                continue
+            preps[key] = (protocol, prep)
         warm = warm or prep.reusable_warm_start
         if out["warm_start"] is None and warm is not None:
             out["warm_start"] = np.asarray(warm.weights).tolist()
@@ -1565,23 +1654,26 @@ def _run_tasks(
     jobs: int,
     cache: str | None,
     say: Progress,
+    then: Callable[[list[Any]], Sequence[tuple[Callable[..., Any], tuple[Any, ...]]]] | None = None,
 ) -> list[Any]:
-    """Run ``fn(*args)`` for each task, in ``jobs`` worker processes (spawned) or inline."""
-    if jobs <= 1 or len(tasks) <= 1:
-        return [fn(*args, say) for fn, args in tasks]
+    """Run ``fn(*args)`` for each task, in ``jobs`` worker processes (spawned) or inline.
+
+    ``then(results)``: more tasks, built from the first tasks' results and run by the same
+    workers once those are done; their results follow the first ones'.
+    """
+    if jobs <= 1:
+        results = [fn(*args, say) for fn, args in tasks]
+        if then is not None:
+            results += [fn(*args, say) for fn, args in then(results)]
+        return results
     import multiprocessing as mp
     import queue as queue_mod
     from concurrent.futures import ProcessPoolExecutor
 
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
-    with ProcessPoolExecutor(
-        max_workers=min(jobs, len(tasks)),
-        mp_context=ctx,
-        initializer=_init_worker,
-        initargs=(q, cache),
-    ) as pool:
-        futures = [pool.submit(fn, *args) for fn, args in tasks]
+
+    def drain(futures: list[Any]) -> list[Any]:
         while not all(f.done() for f in futures):
             with contextlib.suppress(queue_mod.Empty):
                 say(q.get(timeout=0.2))
@@ -1591,6 +1683,14 @@ def _run_tasks(
             except queue_mod.Empty:
                 break
         return [f.result() for f in futures]
+
+    with ProcessPoolExecutor(
+        max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(q, cache)
+    ) as pool:
+        results = drain([pool.submit(fn, *args) for fn, args in tasks])
+        if then is not None:
+            results += drain([pool.submit(fn, *args) for fn, args in then(results)])
+        return results
 
 
 def default_jobs() -> int:
@@ -1635,13 +1735,30 @@ def reproduce(
     # Longest first: the baselines (one task, so one warm start), the deadlines, then
     # REFERENCES_LONGEST_FIRST.
     baselines = tuple(BASELINES)
-    tasks: list[tuple[Callable[..., Any], tuple[Any, ...]]] = [
-        (_baselines_task, (baselines, quick, protocols)),
-        *((_deadline_task, (d, quick, protocols)) for d in DEADLINES),
-        *((_reference_task, (name, quick)) for name in REFERENCES_LONGEST_FIRST),
-    ]
-    if variants:
-        tasks += [(_variant_task, (name, quick)) for name in VARIANTS]
+    # First the warm starts (one per deadline, the baselines share the BASELINE_DEADLINE
+    # one), then everything that starts from them, with the searches split from the
+    # policy-iteration protocols at T_p = 2.2 so that two workers finish together.
+    parts = {
+        d: [
+            tuple(p for p in protocols if p in group)
+            for group in (DEADLINE_TASK_GROUPS if math.isclose(d, 2.2) else (protocols,))
+        ]
+        for d in DEADLINES
+    }
+    parts = {d: [g for g in groups if g] for d, groups in parts.items()}
+    deadline_slots = [(d, group) for d in DEADLINES for group in parts[d]]
+
+    def after_warm_starts(warms: list[Any]) -> list[tuple[Callable[..., Any], tuple[Any, ...]]]:
+        warm = dict(zip(DEADLINES, warms, strict=True))
+        later: list[tuple[Callable[..., Any], tuple[Any, ...]]] = [
+            (_baselines_task, (baselines, quick, protocols, warm[BASELINE_DEADLINE])),
+            *((_deadline_task, (d, quick, group, warm[d])) for d, group in deadline_slots),
+            *((_reference_task, (name, quick)) for name in REFERENCES_LONGEST_FIRST),
+        ]
+        if variants:
+            later += [(_variant_task, (name, quick)) for name in VARIANTS]
+        return later
+
     say(
         f"{len(DEADLINES)} deadlines × {len(protocols)} protocols × {len(METHODS)} methods, "
         f"{len(levels)} initial states"
@@ -1650,11 +1767,23 @@ def reproduce(
         + f"; {jobs} worker process{'es' if jobs > 1 else ''}"
     )
     with _compilation_cache() as cache:
-        results = _run_tasks(tasks, jobs=jobs, cache=cache, say=say)
-    n_deadline = 1 + len(DEADLINES)
+        results = _run_tasks(
+            [(_warm_start_task, (d, quick)) for d in DEADLINES],
+            jobs=jobs,
+            cache=cache,
+            say=say,
+            then=after_warm_starts,
+        )
+    results = results[len(DEADLINES) :]
+    n_deadline = 1 + len(deadline_slots)
     n_fixed = n_deadline + len(REFERENCES)
     baseline_results = results[0]
-    per_deadline = dict(zip(DEADLINES, results[1:n_deadline], strict=True))
+    per_deadline = {
+        d: _merge_deadline_parts(
+            [r for (d2, _), r in zip(deadline_slots, results[1:n_deadline], strict=True) if d2 == d]
+        )
+        for d in DEADLINES
+    }
     by_name = {r["row"]["name"]: r for r in results[n_deadline:n_fixed]}
     references = [by_name[name] for name in REFERENCES]
     variant_results = results[n_fixed:]
@@ -2379,9 +2508,14 @@ def _failure_notes(repro: Reproduction) -> list[str]:
             + " is rejected by a feedback whose stiffness the quadratic critic sets. Near the "
             "origin V̂ is quadratic and the "
             "policy nearly linear, while the λx κ1 ‖x‖ penalty makes V* grow like a fractional "
-            "power of ‖x‖ (SPEC §3). The policy at the start of the online run, frozen, gives "
-            + ", ".join(f"{k}: ‖x(2.2)‖ = {_num(v)}" for k, v in frozen.items())
-            + "."
+            "power of ‖x‖ (SPEC §3)."
+            + (
+                " The policy at the start of the online run, frozen, gives "
+                + ", ".join(f"{k}: ‖x(2.2)‖ = {_num(v)}" for k, v in frozen.items())
+                + "."
+                if frozen
+                else ""
+            )
             + (
                 " Online learning from the warm start makes it worse, not better."
                 if frozen.get(repro.headline) is not None
@@ -2424,12 +2558,13 @@ def _failure_notes(repro: Reproduction) -> list[str]:
                 if rich
                 else ""
             )
-            + " Two model-free repairs were measured and neither makes the pass robust: the "
-            "deadline ‖x‖ ≤ r_x after T_p added to the search's measured objective "
-            "(research/deadline_search.py), and a choice among several searches by the "
-            "share of held-out experiments that meet the deadline "
-            "(research/search_selection.py); see docs/results.md."
+            + " A choice among several searches by the share of held-out experiments that "
+            "meet the deadline (research/search_selection.py) does not make the pass robust; "
+            "see docs/results.md."
         )
+    deadline_note = _deadline_search_note(repro) if 3 in failing else None
+    if deadline_note:
+        notes.append(deadline_note)
     if failing & {7, 8}:
         notes.append(_baseline_note(repro))
     if 5 in failing:
@@ -2439,6 +2574,37 @@ def _failure_notes(repro: Reproduction) -> list[str]:
     if 1 in failing:
         notes.append("Claim 1: a replay stack is below σ_req.")
     return notes
+
+
+def _deadline_search_note(repro: Reproduction) -> str | None:
+    """Claim 3 under ``deadline-search``: the number, and whether the state stays in r_x."""
+    if "deadline-search" not in repro.protocols:
+        return None
+    rec = repro.record("deadline-search", "pt-irl", 2.2)
+    if rec is None or rec.row["state_norm_at_deadline"] is None:
+        return None
+    r_x = float(repro.settings["r_x"])
+    norm = float(rec.row["state_norm_at_deadline"])
+    tr = rec.result.trajectory
+    after = np.linalg.norm(tr.x, axis=1)[tr.t >= 2.2]
+    peak = float(np.max(after)) if after.size else float("nan")
+    weight = PROTOCOLS["deadline-search"].learner["policy_search_deadline_weight"]
+    return (
+        "Claim 3 under the named variant `deadline-search` (the measured search with the "
+        f"deadline term {weight:g} ∫_{{T_p}}^{{4 s}} log(1 + ‖x‖²/r_x²) dt in its objective, "
+        "beyond the paper; the baselines keep the plain search): ‖x(2.2)‖ = "
+        f"{_num(norm)}, so the claim {'passes' if norm < r_x else 'fails'} there"
+        + (
+            f". After T_p the state under the attack reaches ‖x‖ = {_num(peak)} > r_x and "
+            f"enters r_x for good at {_num(rec.row['entry_time'], '.3g')} s: the design's "
+            "‖x(t)‖ ≤ r_x for t ≥ T_p (eq:pointwise_x) does not hold, because the search's "
+            "experiments have no attack and a quadratic critic's near-linear feedback cannot "
+            "hold r_x against it"
+            if peak > r_x
+            else f", and the state stays inside r_x after T_p (max ‖x‖ = {_num(peak)})"
+        )
+        + ". docs/results.md shows the number over ten seeds and for other weights."
+    )
 
 
 def _baseline_note(repro: Reproduction) -> str:

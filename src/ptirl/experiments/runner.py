@@ -48,6 +48,7 @@ from ptirl.design import DesignParameters, DesignResult, design
 from ptirl.experiments.protocol import (
     build_stack,
     closed_loop_costs,
+    deadline_sample,
     policy_iteration,
     sample_ball,
 )
@@ -141,6 +142,7 @@ WARM_START_INDEPENDENT: dict[str, tuple[str, ...]] = {
         "policy_search_horizon",
         "policy_search_dt",
         "policy_search_step",
+        "policy_search_deadline_weight",
         "policy_search_until",
     ),
     "simulation": ("x0", "horizon", "r_x", "omega_radius"),
@@ -155,6 +157,26 @@ def warm_start_key(sc: Scenario) -> str:
         target = data if section == "" else data[section]
         for name in names:
             target.pop(name, None)
+    return json.dumps(data, sort_keys=True)
+
+
+def deadline_term_acts(sc: Scenario) -> bool:
+    """True when the policy search of ``sc`` charges the deadline term: a weight ``> 0`` and
+    experiments that last until ``design.deadline`` (the term is empty otherwise)."""
+    lrn = sc.learner
+    return lrn.policy_search_deadline_weight > 0.0 and deadline_sample(
+        sc.design.deadline, lrn.policy_search_dt
+    ) <= round(lrn.policy_search_horizon / lrn.policy_search_dt)
+
+
+def run_key(sc: Scenario) -> str:
+    """A fingerprint of everything a run of ``sc`` depends on (JSON text): the scenario
+    without its name and description, and with a deadline term that cannot act set to 0."""
+    data = sc.model_dump(mode="json")
+    data.pop("name", None)
+    data.pop("description", None)
+    if not deadline_term_acts(sc):
+        data["learner"]["policy_search_deadline_weight"] = 0.0
     return json.dumps(data, sort_keys=True)
 
 
@@ -553,8 +575,28 @@ def _policy_search(
         f"policy search: at most {lrn.policy_search_iterations} iterations on the measured cost "
         f"of {n} experiments of {H:g} s in ‖x‖ <= {lrn.bank_radius:g}"
     )
+    beta, T_p, r_x = lrn.policy_search_deadline_weight, sc.design.deadline, sc.simulation.r_x
+    deadline_term = deadline_term_acts(sc)
+    if beta > 0.0:
+        say(
+            f"policy search: deadline term {beta:g} ∫ log(1 + ‖x‖²/r_x²) dt over "
+            f"[{T_p:g}, {H:g}] s added to each experiment's cost"
+            if deadline_term
+            else f"policy search: no deadline term: the experiments end at {H:g} s, before "
+            f"T_p = {T_p:g} s"
+        )
     x0s = sample_ball(n, plant.n_state, lrn.bank_radius, rng)
-    measure = closed_loop_costs(plant, basis, game, x0s, horizon=H, dt=lrn.policy_search_dt)
+    measure = closed_loop_costs(
+        plant,
+        basis,
+        game,
+        x0s,
+        horizon=H,
+        dt=lrn.policy_search_dt,
+        deadline=T_p,
+        r_x=r_x,
+        deadline_weight=beta if deadline_term else 0.0,
+    )
     found = measured_cost_search(
         measure,
         np.asarray(w),
@@ -566,6 +608,7 @@ def _policy_search(
     info.update(
         experiments=found.evaluations * n,
         plant_time_s=found.evaluations * n * H,
+        deadline_weight=beta if deadline_term else 0.0,
         until=lrn.policy_search_until,
     )
     say(

@@ -285,6 +285,13 @@ class LearnerSpec(BaseModel):
     policy_search_step: PosFloat = Field(
         0.05, description="policy search: central-difference step [weight units]"
     )
+    policy_search_deadline_weight: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
+        0.0,
+        description="policy search: weight β of the measured deadline term "
+        "β ∫_{T_p}^{H} log(1 + ‖x‖²/r_x²) dt added to each experiment's cost (T_p = "
+        "design.deadline, r_x = simulation.r_x, H = policy_search_horizon; empty when "
+        "T_p >= H); 0 = the game's cost only (the paper's objective); finite, >= 0",
+    )
     policy_search_until: Annotated[float, Field(ge=0)] | None = Field(
         None,
         description="policy search: the searched policy acts while t < this [s] and the online "
