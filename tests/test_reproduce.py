@@ -501,7 +501,8 @@ def test_quick_baselines_are_methods_with_their_own_cost(
         (note,) = [line for line in md.splitlines() if line.startswith("- Claims 7 and 8:")]
         for protocol in report["protocols"]:
             pt = _run(runs, protocol, "pt-irl", 2.2)["state_norm_at_deadline"]
-            assert f"{protocol}: PT-IRL {pt:.3g}" in note
+            # a run that stopped (e.g. a --quick search that left Ω) shows as a dash
+            assert f"{protocol}: PT-IRL {'—' if pt is None else f'{pt:.3g}'}" in note
 
 
 @pytest.mark.slow

@@ -18,7 +18,12 @@ SCRIPTS = sorted(RESEARCH.glob("*.py"))
 
 def test_the_research_scripts_are_found():
     names = {p.name for p in SCRIPTS}
-    assert {"deadline_search.py", "search_selection.py", "policy_search_seeds.py"} <= names
+    assert {
+        "deadline_search.py",
+        "search_selection.py",
+        "policy_search_seeds.py",
+        "sliding_search.py",
+    } <= names
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)

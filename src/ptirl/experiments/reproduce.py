@@ -21,7 +21,7 @@ What is run
       and horizon, and its own cost in every window target, policy-iteration round and
       policy search. Nothing in a baseline depends on T_p, so one run (under the 2.2 s
       scenario) gives its rows at both deadlines.
-    * Three data protocols (:data:`PROTOCOLS`), reported side by side: ``"warm-start"`` (the
+    * Four data protocols (:data:`PROTOCOLS`), reported side by side: ``"warm-start"`` (the
       headline, :data:`HEADLINE_PROTOCOL`) starts every critic law from the data-driven warm
       start (policy iteration with ``λx = 0``) with the stack recorded under that policy, so
       the critic law does the learning online; ``"offline-pi"`` is ``ptirl run``'s default
@@ -30,15 +30,20 @@ What is run
       left to do (run from the nominal x0 only). A third, ``"policy-search"``, is a named
       variant and not the paper's protocol: the critic weights are learned from the measured
       closed-loop cost of controlled experiments (:mod:`ptirl.learner.search`), and the
-      searched policy acts for the whole run.
+      searched policy acts for the whole run. A fourth, ``"deadline-search"``, is the same
+      search with the design's deadline priced in its objective
+      (``learner.policy_search_deadline_weight`` = :data:`DEADLINE_WEIGHT`); the baselines,
+      which have no deadline, keep the plain search there.
     * At ``T_p = 2.2``, the policy at the start of the online run of each protocol with the
       critic switched off (what online learning adds; not for ``"policy-search"``, whose
       searched policy acts anyway). ``variants=True`` (``--variants``)
       adds the design variants of :data:`VARIANTS`.
 
-The deadlines (one task each, the protocols sharing one warm start), the baselines (one
-task, sharing one warm start) and the references are independent tasks, run in worker
-processes (``jobs``) when two CPUs are available; ``jobs=1`` runs everything in this process.
+Each deadline's warm start is computed first, one task per deadline. Then the deadlines
+(at T_p = 2.2 s two tasks, the policy-iteration protocols and the searches), the baselines
+(one task, from the BASELINE_DEADLINE warm start) and the references are independent tasks,
+run in worker processes (``jobs``) when two CPUs are available; ``jobs=1`` runs everything in
+this process.
 
 Claims (SPEC §2, 1–8) are evaluated by the pure functions :func:`claim_1` … :func:`claim_8`
 on a run table (a list of row dicts, :func:`run_row`), so they can be tested on synthetic
