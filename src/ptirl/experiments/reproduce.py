@@ -1289,6 +1289,7 @@ def _deadline_task(
     }
     done = 0
     preps: dict[str, tuple[str, PreparedScenario]] = {}
+    runs: dict[tuple[str, str], RunResult] = {}
     for protocol in protocols:
         sc = scenarios[protocol]
         t0 = time.perf_counter()
@@ -1313,7 +1314,9 @@ def _deadline_task(
             ics = [ic for ic in ics if ic[0] == "nominal"]
         nominal: RunRecord | None = None
         for label, x0 in ics:
-            result = run_prepared(prep, x0=x0)
+            # a reused preparation gives the same run: reuse that too
+            result = runs.get((key, label)) or run_prepared(prep, x0=x0)
+            runs[(key, label)] = result
             row = run_row(
                 result, protocol=protocol, method="pt-irl", ic=label, x0=x0, u_bar=sc.game.u_bar
             )
@@ -1451,6 +1454,7 @@ def _baseline(
     label = METHODS[method]
     out: dict[str, Any] = {"records": [], "info": {}, "timings": {}, "warm_start": None}
     preps: dict[str, tuple[str, PreparedScenario | str]] = {}
+    runs: dict[str, RunResult] = {}
     for protocol in protocols:
         sc = baseline_scenario(method, protocol, quick=quick)
         t0 = time.perf_counter()
@@ -1480,7 +1484,8 @@ def _baseline(
             out["warm_start"] = np.asarray(warm.weights).tolist()
         out["timings"][f"prepare {protocol} {method}"] = time.perf_counter() - t0
         x0 = np.asarray(sc.simulation.x0, dtype=float)
-        result = run_prepared(prep, x0=x0)
+        result = runs.get(key) or run_prepared(prep, x0=x0)  # a reused preparation: its run
+        runs[key] = result
         smin, cond = prep.stack_sigma
         out["info"][protocol] = {
             "law": sc.learner.law,
