@@ -6,6 +6,7 @@ import json
 import math
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -606,3 +607,47 @@ def test_the_claim_7_note_reads_the_numbers_it_reports() -> None:
     note = R._baseline_note(repro({"policy-search": (0.2, 0.1, 0.15)}))
     assert "It is behind both under policy-search, where every method's policy comes" in note
     assert "Bellman" not in note
+
+
+def test_the_deadline_search_note_says_whether_the_state_stays_inside() -> None:
+    from ptirl.experiments import reproduce as R
+
+    t = np.linspace(0.0, 12.0, 1201)
+
+    def repro(norm_path: np.ndarray, entry: float | None, passed: bool) -> Any:
+        x = np.zeros((t.size, 4))
+        x[:, 0] = norm_path
+        result = SimpleNamespace(trajectory=SimpleNamespace(t=t, x=x))
+        row = {
+            "deadline": 2.2,
+            "state_norm_at_deadline": float(norm_path[220]),
+            "entry_time": entry,
+        }
+        rec = R.RunRecord("deadline-search", "pt-irl", "nominal", x[0], result, row)
+        d = design(DesignParameters(deadline=2.2))
+        return R.Reproduction(
+            quick=True, headline="warm-start", protocols=("warm-start", "deadline-search"),
+            designs={2.2: d}, records=[rec], stacks={}, weights={},
+            claims={"deadline-search": [{"id": 3, "pass": passed}]}, design_numbers=[],
+            certificates={}, variants=[], settings={"r_x": 0.04}, wall_time_s=0.0,
+        )  # fmt: skip
+
+    # inside at T_p, out again to 0.09, in for good at 4.6 s
+    path = np.where(t < 2.2, 1.0 - t / 2.3, np.where(t < 4.6, 0.09, 0.01))
+    path[220] = 0.03
+    note = R._deadline_search_note(repro(path, 4.6, True))
+    assert "‖x(2.2)‖ = 0.03, and the claim passes there" in note
+    assert "reaches ‖x‖ = 0.09 > r_x = 0.04 and enters r_x for good at 4.6 s" in note
+    assert "does not hold" in note
+    # inside from T_p on: the note says so, and takes the claim's verdict as it is
+    calm = np.where(t < 2.2, 1.0, 0.02)
+    note = R._deadline_search_note(repro(calm, 2.2, False))
+    assert "the claim fails there" in note
+    assert "stays inside r_x after T_p (max ‖x‖ = 0.02)" in note
+    # never in for good
+    note = R._deadline_search_note(repro(np.where(t < 2.2, 1.0, 0.5), None, False))
+    assert "is not inside r_x for good by the end of the run" in note
+    # no deadline-search run: no note
+    other = repro(calm, 2.2, True)
+    other.protocols = ("warm-start",)
+    assert R._deadline_search_note(other) is None

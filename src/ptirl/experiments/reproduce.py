@@ -1742,8 +1742,8 @@ def reproduce(
     jobs = default_jobs() if jobs is None else max(1, int(jobs))
     levels = QUICK_IC_LEVELS if quick else IC_LEVELS
     protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
-    # Longest first: the baselines (one task, so one warm start), the deadlines, then
-    # REFERENCES_LONGEST_FIRST.
+    # After the warm starts, longest first: the baselines (one task), the deadlines' tasks,
+    # then REFERENCES_LONGEST_FIRST.
     baselines = tuple(BASELINES)
     # First the warm starts (one per deadline, the baselines share the BASELINE_DEADLINE
     # one), then everything that starts from them, with the searches split from the
@@ -2595,21 +2595,31 @@ def _deadline_search_note(repro: Reproduction) -> str | None:
         return None
     r_x = float(repro.settings["r_x"])
     norm = float(rec.row["state_norm_at_deadline"])
+    verdict = next(
+        (c["pass"] for c in repro.claims.get("deadline-search", []) if c["id"] == 3), None
+    )
     tr = rec.result.trajectory
     after = np.linalg.norm(tr.x, axis=1)[tr.t >= 2.2]
     peak = float(np.max(after)) if after.size else float("nan")
+    entry = rec.row["entry_time"]
     weight = PROTOCOLS["deadline-search"].learner["policy_search_deadline_weight"]
     return (
         "Claim 3 under the named variant `deadline-search` (the measured search with the "
         f"deadline term {weight:g} ∫_{{T_p}}^{{4 s}} log(1 + ‖x‖²/r_x²) dt in its objective, "
         "beyond the paper; the baselines keep the plain search): ‖x(2.2)‖ = "
-        f"{_num(norm)}, so the claim {'passes' if norm < r_x else 'fails'} there"
+        f"{_num(norm)}"
+        + ("" if verdict is None else f", and the claim {'passes' if verdict else 'fails'} there")
         + (
-            f". After T_p the state under the attack reaches ‖x‖ = {_num(peak)} > r_x and "
-            f"enters r_x for good at {_num(rec.row['entry_time'], '.3g')} s: the design's "
-            "‖x(t)‖ ≤ r_x for t ≥ T_p (eq:pointwise_x) does not hold, because the search's "
-            "experiments have no attack and a quadratic critic's near-linear feedback cannot "
-            "hold r_x against it"
+            f". After T_p the state under the attack reaches ‖x‖ = {_num(peak)} > r_x = "
+            f"{r_x:g} and "
+            + (
+                f"enters r_x for good at {_num(entry, '.3g')} s"
+                if entry is not None
+                else "is not inside r_x for good by the end of the run"
+            )
+            + ": the design's ‖x(t)‖ ≤ r_x for t ≥ T_p (eq:pointwise_x) does not hold. The "
+            "search's experiments have no attack, and the critic's near-linear feedback near "
+            "0 does not hold r_x against it"
             if peak > r_x
             else f", and the state stays inside r_x after T_p (max ‖x‖ = {_num(peak)})"
         )
