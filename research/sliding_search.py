@@ -7,10 +7,15 @@ sliding variables ``s_i = v_i + c q_i``, ``√(s_i² + ε²) − ε`` (``PowerBa
 ``D_i = c_i c_iᵀ``). The slope is ``c = ln(R/r_x)/T_X``: the rate at which a state on the
 surface shrinks from the bank radius R to r_x within the state phase T_X of the deadline
 allocation. Everything else is the shipped protocol, and the baselines (``--method``) get the
-same basis.
+same basis. ``--quad-warm`` fits the warm start on the quadratic monomials only; ``--factors``
+adds surfaces at multiples of the slope; ``--mu`` < 1 uses a terminal surface instead;
+``--adversary`` lets the saddle attacker and disturbance of the same weights act in the
+search's experiments. Results of the session that wrote it: docs/results.md, "A switching
+surface from the deadline in the basis".
 
     python research/sliding_search.py --seeds 0,1,2,3,4 [--method pt-irl|fixed-time-irl|adp-irl]
-        [--slope C] [--powers 1.0] [--no-norms] [--quad-warm]
+        [--quad-warm] [--slope C] [--factors 1 2] [--mu 0.75] [--powers 1.0] [--no-norms]
+        [--adversary] [--starts 16]
 """
 
 import argparse
@@ -112,8 +117,8 @@ basis = ConcatBasis(*parts)
 runner.build_basis = lambda sc_, n_state: basis
 
 if args.quad_warm:
-    # λx = 0's value is what the quadratic monomials represent; fitting the cone terms to it
-    # is ill-posed (the full-basis warm start's policies cost 1e5–1e6 on the search's starts).
+    # λx = 0's value is what the quadratic monomials represent; the full-basis warm start's
+    # policies cost 4e5–3e6 on the search's starts (its cone weights are poorly determined).
     _pi_warm_start = runner.pi_warm_start
     n_quad = parts[0].size
 

@@ -1277,16 +1277,7 @@ def _deadline_task(
         + (frozen_runs and not _applies_fixed_policy(sc))
         for p, sc in scenarios.items()
     )
-    out: dict[str, Any] = {
-        "records": [],
-        "stacks": {},
-        "weights": {},
-        "certificate": None,
-        "frozen": [],
-        "timings": {},
-        "design": None,
-        "warm_start": None,
-    }
+    out = _empty_deadline_result()
     done = 0
     preps: dict[str, tuple[str, PreparedScenario]] = {}
     runs: dict[tuple[str, str], RunResult] = {}
@@ -1368,6 +1359,20 @@ def _deadline_task(
     return out
 
 
+def _empty_deadline_result() -> dict[str, Any]:
+    """What :func:`_deadline_task` returns, before it has run anything."""
+    return {
+        "records": [],
+        "stacks": {},
+        "weights": {},
+        "certificate": None,
+        "frozen": [],
+        "timings": {},
+        "design": None,
+        "warm_start": None,
+    }
+
+
 def _warm_start_task(
     deadline: float, quick: bool, progress: Progress | None = None
 ) -> WarmStart | None:
@@ -1384,16 +1389,7 @@ def _warm_start_task(
 
 def _merge_deadline_parts(parts: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """One deadline's result from its tasks' (:func:`_deadline_task` on disjoint protocols)."""
-    out: dict[str, Any] = {
-        "records": [],
-        "stacks": {},
-        "weights": {},
-        "certificate": None,
-        "frozen": [],
-        "timings": {},
-        "design": None,
-        "warm_start": None,
-    }
+    out = _empty_deadline_result()
     for part in parts:
         out["records"] += part["records"]
         out["frozen"] += part["frozen"]
