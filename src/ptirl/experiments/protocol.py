@@ -309,17 +309,17 @@ def closed_loop_costs(
         plant, basis, game, _zero(plant.n_input), _zero(plant.n_disturbance), horizon, dt
     )
     X0 = start_states(x0s, plant.n_state)
+    k0 = n_steps + 1
     if beta > 0.0:
         if deadline is None or r_x is None:
             raise ValueError("deadline_weight > 0 needs the deadline and r_x")
         check_positive("deadline", deadline)
         check_positive("r_x", r_x)
         k0 = deadline_sample(deadline, dt)
+    if k0 <= n_steps:  # else no term, or the experiments end before the deadline
 
         def one(w: jax.Array, x0: jax.Array) -> jax.Array:
             xs, _, cost = closed_loop(w, x0)
-            if k0 > n_steps:  # the experiments end before the deadline
-                return cost
             z = jnp.linalg.norm(xs[k0:], axis=1) / r_x
             return cost + beta * jnp.sum(jnp.log1p(z * z)) * dt
 

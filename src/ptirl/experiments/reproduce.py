@@ -1744,15 +1744,12 @@ def reproduce(
     # First the warm starts (one per deadline, the baselines share the BASELINE_DEADLINE
     # one), then everything that starts from them, with the searches split from the
     # policy-iteration protocols at T_p = 2.2 so that two workers finish together.
-    parts = {
-        d: [
-            tuple(p for p in protocols if p in group)
-            for group in (DEADLINE_TASK_GROUPS if math.isclose(d, 2.2) else (protocols,))
-        ]
+    deadline_slots = [
+        (d, part)
         for d in DEADLINES
-    }
-    parts = {d: [g for g in groups if g] for d, groups in parts.items()}
-    deadline_slots = [(d, group) for d in DEADLINES for group in parts[d]]
+        for group in (DEADLINE_TASK_GROUPS if math.isclose(d, 2.2) else (protocols,))
+        if (part := tuple(p for p in protocols if p in group))
+    ]
 
     def after_warm_starts(warms: list[Any]) -> list[tuple[Callable[..., Any], tuple[Any, ...]]]:
         warm = dict(zip(DEADLINES, warms, strict=True))

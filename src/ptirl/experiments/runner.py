@@ -595,7 +595,7 @@ def _policy_search(
         dt=lrn.policy_search_dt,
         deadline=T_p,
         r_x=r_x,
-        deadline_weight=beta if deadline_term else 0.0,
+        deadline_weight=beta,  # an empty term is dropped there
     )
     found = measured_cost_search(
         measure,
