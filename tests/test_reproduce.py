@@ -511,12 +511,18 @@ def test_quick_writes_every_figure_as_png_and_pdf(
     quick_run: tuple[Path, dict[str, Any], str],
 ) -> None:
     out, report, _ = quick_run
-    for stem in FIGURES:
+    others = [p for p in report["claims_by_protocol"] if p != report["headline_protocol"]]
+    apart = [f"methods_{kind}_{p}" for p in others for kind in ("norms", "controls")]
+    for stem in (*FIGURES, *apart):
         for ext in ("png", "pdf"):
             path = out / f"{stem}.{ext}"
             assert path.is_file(), path
             assert path.stat().st_size > 1000, path
             assert f"{stem}.{ext}" in report["figures"]
+    # the CLI draws the other protocols' comparisons in a second process: they come back
+    # in figure order, each once
+    stems = [*FIGURES[:7], *apart, "references_norms", "sigma_min"]
+    assert report["figures"] == [f"{stem}.{ext}" for stem in stems for ext in ("png", "pdf")]
 
 
 @pytest.mark.slow

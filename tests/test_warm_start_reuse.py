@@ -11,6 +11,7 @@ import pytest
 from ptirl.experiments.runner import (
     ScenarioError,
     at_deadline,
+    compute_warm_start,
     prepare_scenario,
     run_prepared,
     warm_start_key,
@@ -48,6 +49,34 @@ def test_a_reused_warm_start_gives_the_same_preparation() -> None:
     _same_preparation(fresh, reused)
     # the PI rounds moved the weights away from the warm start: the test compares something
     assert not np.allclose(np.asarray(reused.weights), warm.weights)
+
+
+def test_the_warm_start_alone_is_the_preparation_s_bit_for_bit() -> None:
+    """``compute_warm_start`` skips the data bank after the warm start, nothing else: the
+    weights, the generator's state (the later banks draw from it), the plant time and the key
+    are the full preparation's, and a preparation from it equals one without it."""
+    sc = _scenario(learner={"policy_iterations": 1})
+    full = prepare_scenario(sc)
+    messages: list[str] = []
+    alone = compute_warm_start(sc, progress=messages.append)
+    ref = full.reusable_warm_start
+    assert ref is not None
+    np.testing.assert_array_equal(alone.weights, ref.weights)
+    assert alone.rng_state == ref.rng_state
+    assert (alone.data_time, alone.key) == (ref.data_time, ref.key)
+    assert messages and "2 policy-iteration rounds with λx = 0" in messages[0]
+    _same_preparation(full, prepare_scenario(sc, warm_start=alone))
+    # the warm start moved the weights: the comparison is not of two untouched starts
+    w_start = prepare_scenario(_scenario(learner={"warm_start": "none"})).weights
+    assert not np.allclose(alone.weights, np.asarray(w_start))
+
+
+@pytest.mark.parametrize(
+    "learner", [{"warm_start": "none"}, {"data": "online", "warm_start": "quadratic-pi"}]
+)
+def test_the_warm_start_alone_needs_a_bank_warm_start(learner: dict[str, Any]) -> None:
+    with pytest.raises(ScenarioError, match="compute_warm_start needs"):
+        compute_warm_start(_scenario(learner=learner))
 
 
 def test_the_warm_start_does_not_depend_on_the_online_law() -> None:

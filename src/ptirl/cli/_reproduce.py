@@ -63,7 +63,9 @@ def _run_reproduce(args: argparse.Namespace) -> int:
         raise ValueError(f"--jobs = {args.jobs}: must be an integer >= 1")
     repro = reproduce(quick=args.quick, variants=args.variants, jobs=args.jobs, progress=_progress)
     _progress(f"writing figures and reports to {out}")
-    report = write_reproduction(repro, out, force=args.force, started=started)
+    report = write_reproduction(
+        repro, out, force=args.force, started=started, jobs=repro.settings["jobs"]
+    )
     wall = time.perf_counter() - start
     claims = report["claims"]
     print(

@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import math
 import os
 import tempfile
@@ -90,6 +91,7 @@ from ptirl.experiments.runner import (
     _build,
     at_deadline,
     build_basis,
+    compute_warm_start,
     entry_time,
     prepare_scenario,
     run_key,
@@ -1340,6 +1342,11 @@ def _deadline_task(
             }
         if protocol == HEADLINE_PROTOCOL and nominal is not None:
             out["certificate"] = certificate_check(prep, nominal.result)
+        if math.isclose(deadline, 2.2) and nominal is not None and protocol in out["weights"]:
+            say(f"{tag}, {protocol}: its learned policy on the references' closed-loop problem")
+            out["learned_references"][protocol] = _learned_reference_row(
+                protocol, nominal.result.weights_initial, quick
+            )
         if frozen_runs and not _applies_fixed_policy(sc):
             # the policy at the start of the online run, frozen: what online learning adds
             frozen = run_prepared(_frozen(prep))
@@ -1370,21 +1377,20 @@ def _empty_deadline_result() -> dict[str, Any]:
         "timings": {},
         "design": None,
         "warm_start": None,
+        "learned_references": {},
     }
 
 
-def _warm_start_task(
-    deadline: float, quick: bool, progress: Progress | None = None
-) -> WarmStart | None:
-    """The warm start of PT-IRL's headline scenario at ``deadline``, computed once and handed
-    to every task that starts from it (the baselines share the one at
-    :data:`BASELINE_DEADLINE`); reusing it gives the same weights as computing it again."""
+def _warm_start_task(deadline: float, quick: bool, progress: Progress | None = None) -> WarmStart:
+    """The warm start of PT-IRL's headline scenario at ``deadline``, computed once (without
+    the data bank a preparation would collect after it) and handed to every task that starts
+    from it (the baselines share the one at :data:`BASELINE_DEADLINE`); reusing it gives the
+    same weights as computing it again."""
     say = _emitter(progress)
-    prep = prepare_scenario(
+    return compute_warm_start(
         scenario_for(deadline, HEADLINE_PROTOCOL, quick=quick),
         progress=_prefixed(say, f"T_p = {deadline:g}, warm start:   "),
     )
-    return prep.reusable_warm_start
 
 
 def _merge_deadline_parts(parts: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
@@ -1393,7 +1399,7 @@ def _merge_deadline_parts(parts: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     for part in parts:
         out["records"] += part["records"]
         out["frozen"] += part["frozen"]
-        for key in ("stacks", "weights", "timings"):
+        for key in ("stacks", "weights", "timings", "learned_references"):
             out[key].update(part[key])
         for key in ("certificate", "design", "warm_start"):
             if out[key] is None:
@@ -1613,45 +1619,36 @@ def _reference_task(name: str, quick: bool, progress: Progress | None = None) ->
     return {"row": row, "path": ref}
 
 
-def _learned_reference_rows(
-    weights: Mapping[str, Mapping[float, Mapping[str, Any]]], quick: bool
-) -> list[dict[str, Any]]:
-    """The learned policies (weights at the start of each protocol's online run, T_p = 2.2)
-    on the closed-loop problem of the policy references: their cost on the same footing."""
+def _learned_reference_row(protocol: str, weights: Any, quick: bool) -> dict[str, Any]:
+    """A learned policy (``weights``: those at the start of ``protocol``'s online run,
+    T_p = 2.2) on the closed-loop problem of the policy references: its cost on the same
+    footing. Computed in the deadline's task, next to the run it comes from."""
     spec = REFERENCES["best policy of the critic's basis for the game's cost"]
-    rows = []
-    for protocol, per in weights.items():
-        w = per.get(2.2, {}).get("w_initial")
-        if w is None:
-            continue
-        sc = scenario_for(2.2, protocol, quick=quick)
-        built = _build(sc)  # each protocol's own basis
-        run = evaluate_policy(
-            built.plant,
-            built.basis,
-            built.game,
-            [sc.simulation.x0],
-            w,
-            attack=built.attack,
-            disturbance=built.disturbance,
-            horizon=spec["horizon"],
-            dt=spec["dt"],
-        )
-        rows.append(
-            _reference_row(
-                f"learned policy of `{protocol}` (its weights at t = 0, frozen)",
-                "learned-policy-cost",
-                run,
-                hold=spec["dt"],
-                basis_size=built.basis.size,
-                r_x=sc.simulation.r_x,
-                iterations=0,
-                converged=True,
-                message="evaluated, not optimised",
-                wall_time_s=0.0,
-            )
-        )
-    return rows
+    sc = scenario_for(2.2, protocol, quick=quick)
+    built = _build(sc)  # the protocol's own basis
+    run = evaluate_policy(
+        built.plant,
+        built.basis,
+        built.game,
+        [sc.simulation.x0],
+        weights,
+        attack=built.attack,
+        disturbance=built.disturbance,
+        horizon=spec["horizon"],
+        dt=spec["dt"],
+    )
+    return _reference_row(
+        f"learned policy of `{protocol}` (its weights at t = 0, frozen)",
+        "learned-policy-cost",
+        run,
+        hold=spec["dt"],
+        basis_size=built.basis.size,
+        r_x=sc.simulation.r_x,
+        iterations=0,
+        converged=True,
+        message="evaluated, not optimised",
+        wall_time_s=0.0,
+    )
 
 
 def _run_tasks(
@@ -1846,8 +1843,8 @@ def reproduce(
         dict(v, source=SEPARATE_SOURCE, status="ok", reason=None) for v in SEPARATE_VARIANTS
     ]
 
-    say("evaluating the learned policies on the references' closed-loop problem")
-    learned_refs = _learned_reference_rows(weights, quick)
+    learned = per_deadline[2.2]["learned_references"]
+    learned_refs = [learned[p] for p in protocols if p in learned]
     base = scenario_for(2.2, HEADLINE_PROTOCOL, quick=quick)
     p = base.design
     claims = {
@@ -1961,12 +1958,18 @@ def _weight_groups(labels: Sequence[str]) -> list[tuple[str, list[int]]]:
 
 def make_figures(repro: Reproduction) -> dict[str, Any]:
     """Every figure of the paper from the runs: stem -> matplotlib Figure."""
+    return {stem: build() for stem, build in figure_builders(repro).items()}
+
+
+def figure_builders(repro: Reproduction) -> dict[str, Callable[[], Any]]:
+    """Every figure of the paper from the runs, unbuilt: stem -> a function that draws it
+    (so that a subset can be drawn, e.g. in another process; :func:`write_reproduction`)."""
     from ptirl import plotting
 
     head = repro.headline
     settings = repro.settings
     r_x, u_bar = float(settings["r_x"]), settings["u_bar"]
-    figs: dict[str, Any] = {}
+    builders: dict[str, Callable[[], Any]] = {}
 
     def nominal(protocol: str, method: str, d: float) -> RunRecord | None:
         rec = repro.record(protocol, method, d)
@@ -1985,15 +1988,15 @@ def make_figures(repro: Reproduction) -> dict[str, Any]:
                 (float(res.T_W), f"$T_W$ = {res.T_W:.3g} s"),
             ]
             panels_w.append((f"$T_p$ = {d:g} s", rec.result.trajectory, marks))
-        figs["critic_weights"] = plotting.plot_weight_groups(
+        builders["critic_weights"] = lambda: plotting.plot_weight_groups(
             panels_w, labels, _weight_groups(labels)
         )
         panels = [
             (f"PT-IRL, $T_p$ = {d:g} s", rec.result.trajectory, d) for d, rec in avail.items()
         ]
-        figs["states"] = plotting.plot_states_deadlines(panels, r_x=r_x)
-        figs["controls"] = plotting.plot_controls_deadlines(panels, u_bar)
-        figs["attack_disturbance"] = plotting.plot_exogenous(
+        builders["states"] = lambda: plotting.plot_states_deadlines(panels, r_x=r_x)
+        builders["controls"] = lambda: plotting.plot_controls_deadlines(panels, u_bar)
+        builders["attack_disturbance"] = lambda: plotting.plot_exogenous(
             any_rec.result.trajectory, list(DEADLINES)
         )
     ic_panels = []
@@ -2015,7 +2018,7 @@ def make_figures(repro: Reproduction) -> dict[str, Any]:
         if curves:
             ic_panels.append((f"PT-IRL, $T_p$ = {d:g} s", d, curves))
     if ic_panels:
-        figs["multi_ic_norms"] = plotting.plot_norm_comparison(ic_panels, r_x=r_x)
+        builders["multi_ic_norms"] = lambda: plotting.plot_norm_comparison(ic_panels, r_x=r_x)
     for protocol in repro.protocols:
         cmp_panels = []
         for d in DEADLINES:
@@ -2025,8 +2028,12 @@ def make_figures(repro: Reproduction) -> dict[str, Any]:
                 cmp_panels.append((f"{protocol}, $T_p$ = {d:g} s", d, curves))
         if cmp_panels:
             suffix = "" if protocol == head else f"_{protocol}"
-            figs[f"methods_norms{suffix}"] = plotting.plot_norm_comparison(cmp_panels, r_x=r_x)
-            figs[f"methods_controls{suffix}"] = plotting.plot_control_comparison(cmp_panels, u_bar)
+            builders[f"methods_norms{suffix}"] = functools.partial(
+                plotting.plot_norm_comparison, cmp_panels, r_x=r_x
+            )
+            builders[f"methods_controls{suffix}"] = functools.partial(
+                plotting.plot_control_comparison, cmp_panels, u_bar
+            )
     if repro.reference_paths:
         curves_r: list[tuple[str, Any]] = [
             (f"{name} (model-based)", ref) for name, ref in repro.reference_paths.items()
@@ -2035,7 +2042,7 @@ def make_figures(repro: Reproduction) -> dict[str, Any]:
             run = nominal(protocol, "pt-irl", 2.2)
             if run is not None:
                 curves_r.append((f"PT-IRL, {protocol}", run.result.trajectory))
-        figs["references_norms"] = plotting.plot_norm_comparison(
+        builders["references_norms"] = lambda: plotting.plot_norm_comparison(
             [("What the deadline allows: $T_p$ = 2.2 s, nominal $x_0$", 2.2, curves_r)],
             r_x=r_x,
             ymin=1e-4,
@@ -2047,12 +2054,12 @@ def make_figures(repro: Reproduction) -> dict[str, Any]:
     ]
     if curves_s:
         sreq = float(repro.designs[DEADLINES[0]].sigma_req) if repro.designs else 3e-2
-        figs["sigma_min"] = plotting.plot_sigma_growth(
+        builders["sigma_min"] = lambda: plotting.plot_sigma_growth(
             curves_s,
             sreq,
             note="data bank collected before t = 0: σ_min of the stack as its windows are added",
         )
-    return figs
+    return builders
 
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
@@ -2719,12 +2726,50 @@ def reproduction_inputs(repro: Reproduction) -> dict[str, Any]:
     }
 
 
+def _drawn_apart(stem: str) -> bool:
+    """The figures the second process of :func:`write_reproduction` draws (``jobs > 1``):
+    the method comparisons of the protocols after the headline, about a third of the
+    drawing time, so that it finishes with the main process despite its start (~3 s)."""
+    return stem.startswith("methods_") and stem not in ("methods_norms", "methods_controls")
+
+
+def _draw_figures(repro: Reproduction, out: Path, stems: Sequence[str]) -> dict[str, list[str]]:
+    """Draw the figures ``stems`` of :func:`figure_builders` and save each as PNG and PDF
+    into ``out``: stem -> file names."""
+    from ptirl import plotting
+
+    builders = figure_builders(repro)
+    return {stem: plotting.save_figure(builders[stem](), Path(out), stem) for stem in stems}
+
+
+def _save_figures(repro: Reproduction, out: Path, jobs: int) -> list[str]:
+    """Every figure into ``out``, in :func:`figure_builders`'s order; with ``jobs > 1`` a
+    second (spawned) process draws the :func:`_drawn_apart` ones meanwhile."""
+    stems = list(figure_builders(repro))
+    apart = [s for s in stems if jobs > 1 and _drawn_apart(s)]
+    with contextlib.ExitStack() as stack:
+        future = None
+        if apart:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            pool = stack.enter_context(
+                ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+            )
+            future = pool.submit(_draw_figures, repro, out, apart)
+        drawn = _draw_figures(repro, out, [s for s in stems if s not in apart])
+        if future is not None:
+            drawn.update(future.result())
+    return [name for stem in stems for name in drawn[stem]]
+
+
 def write_reproduction(
     repro: Reproduction,
     out: Path,
     *,
     force: bool = False,
     started: ManifestStart | None = None,
+    jobs: int = 1,
 ) -> dict[str, Any]:
     """Write the figures (PNG and PDF), ``report.json``, ``report.md`` and ``manifest.json``
     into ``out``.
@@ -2732,10 +2777,11 @@ def write_reproduction(
     ``started``: the :class:`ptirl.results.ManifestStart` taken when the reproduction began
     (its inputs are replaced by :func:`reproduction_inputs`); by default the manifest's
     start is the start of writing. ``ptirl show DIR`` verifies the directory against it.
-    Returns the report (``report.json``'s content). Raises ``ValueError`` if ``out`` exists
-    and ``force`` is false.
+    ``jobs``: processes that draw the figures (at most 2; a second one is spawned, so a
+    script that passes ``jobs > 1`` needs ``if __name__ == "__main__":``, as for
+    :func:`reproduce`). Returns the report (``report.json``'s content). Raises
+    ``ValueError`` if ``out`` exists and ``force`` is false.
     """
-    from ptirl import plotting
     from ptirl.results import ManifestStart, write_json, write_results
 
     start = started if started is not None else ManifestStart("reproduce", {})
@@ -2744,10 +2790,7 @@ def write_reproduction(
     report = repro.to_json()
 
     def writer(tmp: Path) -> None:
-        names: list[str] = []
-        for stem, fig in make_figures(repro).items():
-            names += plotting.save_figure(fig, tmp, stem)
-        report["figures"] = names
+        report["figures"] = _save_figures(repro, tmp, jobs)
         report["timings_s"]["write"] = time.perf_counter() - t0
         report["wall_time_s"] = repro.wall_time_s + report["timings_s"]["write"]
         write_json(tmp / "report.json", _clean(report))

@@ -618,6 +618,87 @@ def _policy_search(
     return jnp.asarray(found.weights), info
 
 
+def _controller(sc: Scenario, built: _Built) -> IRLController:
+    """The scenario's controller, before its data protocol (off-policy correction off; the
+    data banks use ``replace(controller, off_policy=sc.learner.off_policy)``)."""
+    lrn, params, plant = sc.learner, sc.design, built.plant
+    probe = (
+        MultiSineProbe(
+            amplitude=lrn.probe_amplitude, freqs=PROBE_FREQUENCIES, dim=plant.n_input, seed=sc.seed
+        )
+        if lrn.probe_amplitude > 0
+        else None
+    )
+    return IRLController(
+        basis=built.basis,
+        game=built.game,
+        input_map=plant.input_map,
+        disturbance_map=plant.disturbance_map,
+        critic=build_critic(sc, built.design),
+        dt=sc.simulation.dt,
+        window_steps=round(params.window / sc.simulation.dt),
+        recording="none" if lrn.data == "bank" else lrn.recording,
+        record_until=params.informativity_time,
+        record_every=lrn.record_every,
+        learn_from=lrn.learn_from,
+        probe=probe,
+        probe_until=params.informativity_time,
+        off_policy="off",
+        online_term=lrn.online_term,
+    )
+
+
+def _warm_start(
+    sc: Scenario,
+    plant: ControlAffinePlant,
+    bank_ctrl: IRLController,
+    res: DesignResult,
+    w: Any,
+    bank: dict[str, Any],
+    say: Callable[[str], None],
+) -> WarmStart:
+    """The ``"quadratic-pi"`` warm start from weights ``w`` (:func:`pi_warm_start`), as a
+    reusable :class:`WarmStart` (``bank["rng"]`` advances)."""
+    lrn = sc.learner
+    say(
+        f"warm start: {lrn.warm_start_rounds} policy-iteration rounds with λx = 0 (banks of "
+        f"{lrn.bank_windows} windows in ‖x‖ <= {lrn.warm_start_radius:g})"
+    )
+    w, warm_time = pi_warm_start(sc, plant, bank_ctrl, res, w, bank)
+    return WarmStart(
+        weights=np.asarray(w),
+        rng_state=dict(bank["rng"].bit_generator.state),
+        data_time=warm_time,
+        key=warm_start_key(sc),
+    )
+
+
+def compute_warm_start(sc: Scenario, *, progress: Callable[[str], None] | None = None) -> WarmStart:
+    """The scenario's ``"quadratic-pi"`` warm start alone: what
+    ``prepare_scenario(sc).reusable_warm_start`` gives, bit for bit, without the protocol
+    steps and the data bank that follow it. Hand it to :func:`prepare_scenario`
+    (``warm_start=``) of every scenario with the same :func:`warm_start_key`."""
+    lrn = sc.learner
+    if lrn.data != "bank" or lrn.warm_start != "quadratic-pi":
+        raise ScenarioError(
+            "compute_warm_start needs learner.data = 'bank' and learner.warm_start = "
+            f"'quadratic-pi'; got {lrn.data!r} and {lrn.warm_start!r}"
+        )
+    built = _build(sc)
+    bank_ctrl = replace(_controller(sc, built), off_policy=lrn.off_policy)
+    bank: dict[str, Any] = {
+        "k": sc.design.stack_size,
+        "n_windows": lrn.bank_windows,
+        "rng": np.random.default_rng(sc.seed),
+    }
+    w0 = jnp.asarray(built.weights)
+    return _warm_start(sc, built.plant, bank_ctrl, built.design, w0, bank, progress or _quiet)
+
+
+def _quiet(msg: str) -> None:
+    """A progress sink that drops every message."""
+
+
 def prepare_scenario(
     sc: Scenario,
     *,
@@ -639,9 +720,7 @@ def prepare_scenario(
     plant, basis, res, game = built.plant, built.basis, built.design, built.game
     attack, disturbance, w0 = built.attack, built.disturbance, built.weights
     params = sc.design
-    lrn, sim = sc.learner, sc.simulation
-    dt = sim.dt
-    window_steps = round(params.window / dt)
+    lrn = sc.learner
     k = params.stack_size
     rng = np.random.default_rng(sc.seed)
     if warm_start is not None:
@@ -658,31 +737,7 @@ def prepare_scenario(
             )
     reusable: WarmStart | None = None
 
-    probe = (
-        MultiSineProbe(
-            amplitude=lrn.probe_amplitude, freqs=PROBE_FREQUENCIES, dim=plant.n_input, seed=sc.seed
-        )
-        if lrn.probe_amplitude > 0
-        else None
-    )
-
-    controller = IRLController(
-        basis=basis,
-        game=game,
-        input_map=plant.input_map,
-        disturbance_map=plant.disturbance_map,
-        critic=build_critic(sc, res),
-        dt=dt,
-        window_steps=window_steps,
-        recording="none" if lrn.data == "bank" else lrn.recording,
-        record_until=params.informativity_time,
-        record_every=lrn.record_every,
-        learn_from=lrn.learn_from,
-        probe=probe,
-        probe_until=params.informativity_time,
-        off_policy="off",
-        online_term=lrn.online_term,
-    )
+    controller = _controller(sc, built)
     timings["build"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
@@ -709,22 +764,11 @@ def prepare_scenario(
                 phase = "the warm start (policy iteration with λx = 0)"
                 if warm_start is not None:
                     say("warm start: reused from a preparation with the same inputs")
-                    w = jnp.asarray(warm_start.weights)
                     rng.bit_generator.state = warm_start.rng_state
                     reusable = warm_start
                 else:
-                    say(
-                        f"warm start: {lrn.warm_start_rounds} policy-iteration rounds with "
-                        f"λx = 0 (banks of {lrn.bank_windows} windows in "
-                        f"‖x‖ <= {lrn.warm_start_radius:g})"
-                    )
-                    w, warm_time = pi_warm_start(sc, plant, bank_ctrl, res, w, bank)
-                    reusable = WarmStart(
-                        weights=np.asarray(w),
-                        rng_state=dict(rng.bit_generator.state),
-                        data_time=warm_time,
-                        key=warm_start_key(sc),
-                    )
+                    reusable = _warm_start(sc, plant, bank_ctrl, res, w, bank, say)
+                w = jnp.asarray(reusable.weights)
                 data_time += reusable.data_time
             elif lrn.warm_start == "koopman":
                 phase = "the Koopman warm start (App. B)"
