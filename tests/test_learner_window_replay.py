@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import ptirl._jax  # noqa: F401
 
@@ -19,7 +23,7 @@ from ptirl.learner import (
     window_init,
     window_push,
 )
-from ptirl.learner.replay import record
+from ptirl.learner.replay import _hopeless, _ritz_bounds, _swap, record
 
 
 def _run_window(phis: np.ndarray, costs: np.ndarray, dt: float, n_window: int):
@@ -121,3 +125,93 @@ def test_select_informative_beats_random_subsets() -> None:
         assert chosen > np.linalg.svd(bank[idx], compute_uv=False)[-1]
     with pytest.raises(ValueError, match="data bank size"):
         select_informative(jnp.asarray(bank[:10]), jnp.zeros(10), 40)
+
+
+# --------------------------------------------------------------------------- the screen
+
+
+def _scan(step, stack: ReplayStack, rows: np.ndarray) -> ReplayStack:
+    """``step(stack, ω, c)`` over the rows (targets = row index, to see which row sits where)."""
+
+    def body(st: ReplayStack, row: tuple[jnp.ndarray, jnp.ndarray]) -> tuple[ReplayStack, None]:
+        return step(st, row[0], row[1]), None
+
+    targets = jnp.arange(len(rows), dtype=jnp.float64)
+    return jax.jit(lambda st: jax.lax.scan(body, st, (jnp.asarray(rows), targets))[0])(stack)
+
+
+def _banks() -> list[np.ndarray]:
+    """Banks that make near-ties: ill-conditioned, repeated windows, an offer equal to a
+    stored window, and a low-rank bank (σ_min = 0 throughout)."""
+    rng = np.random.default_rng(11)
+    scaled = rng.normal(size=(400, 6)) * np.array([1.0, 0.8, 0.3, 0.1, 0.05, 0.02])
+    repeated = np.repeat(rng.normal(size=(80, 6)), 5, axis=0)
+    rng.shuffle(repeated)
+    low_rank = rng.normal(size=(300, 3)) @ rng.normal(size=(3, 6))
+    return [0.1 * scaled, 0.1 * repeated, 0.1 * low_rank]
+
+
+@pytest.mark.parametrize(
+    ("bank", "skip_range"),
+    list(zip(_banks(), [(0.2, 1.0), (0.05, 1.0), (0.0, 0.0)], strict=True)),
+    ids=["ill-conditioned", "repeated", "low-rank"],
+)
+def test_the_screened_maximize_policy_keeps_exactly_the_unscreened_stack(
+    bank: np.ndarray, skip_range: tuple[float, float]
+) -> None:
+    """Two passes of the shipped ``"maximize"`` policy give, bit for bit, the stack of the
+    policy without the screen, and the screen does skip offers (it is not vacuous). On the
+    low-rank bank σ_min = 0 and every candidate ties with it: the margin keeps every offer."""
+    k = 20
+    start = ReplayStack(
+        jnp.asarray(bank[:k]), -jnp.arange(1, k + 1, dtype=jnp.float64), jnp.ones(k, dtype=bool)
+    )
+    rows = np.concatenate([bank[k:], bank])
+    shipped = _scan(lambda st, w, c: record(st, w, c, jnp.asarray(True), "maximize"), start, rows)
+    plain = _scan(lambda st, w, c: _swap(st, w, c), start, rows)
+    np.testing.assert_array_equal(np.asarray(shipped.omega), np.asarray(plain.omega))
+    np.testing.assert_array_equal(np.asarray(shipped.target), np.asarray(plain.target))
+
+    # count the offers the screen skips on the unscreened path's stacks, and check that each
+    # skipped offer is one the unscreened policy also declines
+    def step(st: ReplayStack, row: tuple[jnp.ndarray, jnp.ndarray]) -> Any:
+        nxt = _swap(st, row[0], row[1])
+        kept = jnp.all(nxt.omega == st.omega)
+        return nxt, (_hopeless(st, row[0]), kept)
+
+    _, (skipped, kept) = jax.jit(
+        lambda st: jax.lax.scan(step, st, (jnp.asarray(rows), jnp.zeros(len(rows))))
+    )(start)
+    skipped, kept = np.asarray(skipped), np.asarray(kept)
+    assert np.all(kept[skipped])
+    low, high = skip_range
+    share = float(skipped.mean())
+    assert (low < share <= high) if high > 0 else share == 0.0, share
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(min_value=0, max_value=2**31 - 1),
+    st.integers(min_value=6, max_value=14),
+    st.floats(min_value=1e-3, max_value=1.0),
+)
+def test_the_screen_s_bound_is_an_upper_bound_on_every_candidate(
+    seed: int, k: int, spread: float
+) -> None:
+    """Rayleigh-Ritz: the 2×2 bound of each candidate is at least its smallest eigenvalue
+    (NumPy's, computed independently), and a skipped offer has no candidate above σ_min²."""
+    rng = np.random.default_rng(seed)
+    n = 5
+    scale = spread ** np.arange(n)  # from well- to ill-conditioned
+    omega = rng.normal(size=(k, n)) * scale
+    new = rng.normal(size=n) * scale
+    stack = ReplayStack(jnp.asarray(omega), jnp.zeros(k), jnp.ones(k, dtype=bool))
+    bound, lam_g = (np.asarray(v) for v in _ritz_bounds(stack, jnp.asarray(new)))
+    gram = omega.T @ omega
+    cands = gram[None] - np.einsum("ki,kj->kij", omega, omega) + np.outer(new, new)[None]
+    lam = np.linalg.eigvalsh(cands)[:, 0]
+    tol = 1e-12 * np.abs(lam_g[-1])
+    assert np.all(bound >= lam - tol)
+    np.testing.assert_allclose(lam_g, np.linalg.eigvalsh(gram), rtol=1e-10, atol=tol)
+    if bool(_hopeless(stack, jnp.asarray(new))):
+        assert np.all(lam < np.linalg.eigvalsh(gram)[0])

@@ -14,7 +14,9 @@ Recording policies (``record``):
 * ``"fill"`` -- append until the stack is full, then keep it.
 * ``"maximize"`` -- append until full; afterwards a new window replaces the stored window
   whose removal-and-replacement raises ``σ_min`` the most, and only if it does
-  (singular-value-maximising concurrent learning, Chowdhary & Johnson 2011).
+  (singular-value-maximising concurrent learning, Chowdhary & Johnson 2011). An offer that
+  a Rayleigh-Ritz bound shows cannot replace anything skips the k candidate eigenproblems;
+  the stack is the same either way.
 """
 
 from __future__ import annotations
@@ -27,6 +29,10 @@ import jax.numpy as jnp
 import ptirl._jax  # noqa: F401  (float64)
 
 RECORDING_POLICIES = ("none", "fill", "maximize")
+#: Relative margin of the ``"maximize"`` policy's screen (see :func:`record`): an offer is
+#: skipped only when its bound is below σ_min² by more than this times ``λ_max`` of the Gram
+#: matrix, far above the rounding of the eigenvalues (~1e-15 relative).
+_SCREEN_MARGIN = 1e-9
 
 
 class ReplayStack(NamedTuple):
@@ -81,6 +87,57 @@ def informativity(stack: ReplayStack) -> tuple[jnp.ndarray, jnp.ndarray]:
     return _sigma_from_eigs(jnp.linalg.eigvalsh(_gram(stack.omega, stack.filled)))
 
 
+def _swap(s: ReplayStack, omega: jnp.ndarray, target: jnp.ndarray) -> ReplayStack:
+    """The ``"maximize"`` policy on a full stack: replace the stored window whose
+    replacement by ``omega`` raises ``σ_min`` the most, if any does."""
+    gram = _gram(s.omega, s.filled)
+    base = jnp.linalg.eigvalsh(gram)[0]
+    outer_new = jnp.outer(omega, omega)
+    candidates = gram[None] - jnp.einsum("ki,kj->kij", s.omega, s.omega) + outer_new[None]
+    lam = jnp.linalg.eigvalsh(candidates)[:, 0]
+    j = jnp.argmax(lam)
+    better = lam[j] > base
+    return jax.lax.cond(
+        better,
+        lambda q: ReplayStack(q.omega.at[j].set(omega), q.target.at[j].set(target), q.filled),
+        lambda q: q,
+        s,
+    )
+
+
+def _screened_swap(s: ReplayStack, omega: jnp.ndarray, target: jnp.ndarray) -> ReplayStack:
+    """:func:`_swap`, with the offers that cannot replace anything skipped cheaply.
+
+    The k candidate eigenproblems of :func:`_swap` are most of a data bank's selection time,
+    and about half of the offers replace nothing. By Rayleigh-Ritz,
+    ``λ_min(M_j) ≤ λ_min(VᵀM_jV)`` for the 2×2 compression of
+    ``M_j = G − ω_jω_jᵀ + ωωᵀ`` on the two lowest eigenvectors ``V`` of the Gram matrix
+    ``G``. When that bound is below ``λ_min(G) = σ_min²`` for every ``j`` (by the margin
+    :data:`_SCREEN_MARGIN`), no candidate can win and :func:`_swap` would keep the stack: the
+    decision, and so the stack, is exactly :func:`_swap`'s (tests/test_learner_window_replay).
+    """
+    return jax.lax.cond(_hopeless(s, omega), lambda q: q, lambda q: _swap(q, omega, target), s)
+
+
+def _ritz_bounds(s: ReplayStack, omega: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """``(λ_min(VᵀM_jV) for each j, eigenvalues of G)`` for :func:`_screened_swap`."""
+    gram = _gram(s.omega, s.filled)
+    lam_g, vec = jnp.linalg.eigh(gram)
+    v = vec[:, :2]
+    c = v.T @ gram @ v
+    p_old, p_new = s.omega @ v, omega @ v
+    a = c[0, 0] - p_old[:, 0] ** 2 + p_new[0] ** 2
+    d = c[1, 1] - p_old[:, 1] ** 2 + p_new[1] ** 2
+    b = c[0, 1] - p_old[:, 0] * p_old[:, 1] + p_new[0] * p_new[1]
+    return 0.5 * (a + d) - jnp.sqrt(0.25 * (a - d) ** 2 + b**2), lam_g
+
+
+def _hopeless(s: ReplayStack, omega: jnp.ndarray) -> jnp.ndarray:
+    """True when no stored window's replacement by ``omega`` can raise ``σ_min``."""
+    bound, lam_g = _ritz_bounds(s, omega)
+    return jnp.max(bound) < lam_g[0] - _SCREEN_MARGIN * jnp.abs(lam_g[-1])
+
+
 def record(
     stack: ReplayStack, omega: jnp.ndarray, target: jnp.ndarray, accept: jnp.ndarray, policy: str
 ) -> ReplayStack:
@@ -101,24 +158,14 @@ def record(
             s.omega.at[j].set(omega), s.target.at[j].set(target), s.filled.at[j].set(True)
         )
 
-    def swap(s: ReplayStack) -> ReplayStack:
-        gram = _gram(s.omega, s.filled)
-        base = jnp.linalg.eigvalsh(gram)[0]
-        outer_new = jnp.outer(omega, omega)
-        candidates = gram[None] - jnp.einsum("ki,kj->kij", s.omega, s.omega) + outer_new[None]
-        lam = jnp.linalg.eigvalsh(candidates)[:, 0]
-        j = jnp.argmax(lam)
-        better = lam[j] > base
-        return jax.lax.cond(
-            better,
-            lambda q: ReplayStack(q.omega.at[j].set(omega), q.target.at[j].set(target), q.filled),
-            lambda q: q,
-            s,
-        )
-
     if policy == "fill":
         return jax.lax.cond(accept & ~full, append, lambda s: s, stack)
-    return jax.lax.cond(accept, lambda s: jax.lax.cond(full, swap, append, s), lambda s: s, stack)
+    return jax.lax.cond(
+        accept,
+        lambda s: jax.lax.cond(full, lambda q: _screened_swap(q, omega, target), append, s),
+        lambda s: s,
+        stack,
+    )
 
 
 def select_informative(
