@@ -380,6 +380,19 @@ def test_quick_runs_respect_the_bound_and_cover_the_table(
         (m, d) for m in METHODS for d in DEADLINES
     }
     assert {r["ic"] for r in head} == {"nominal", "|x0|=2.40"}
+    # the multi-IC test runs under the headline and deadline-search, the others start at x0
+    assert report["settings"]["multi_ic_protocols"] == ["warm-start", "deadline-search"]
+    for protocol, claims in report["claims_by_protocol"].items():
+        multi = protocol in report["settings"]["multi_ic_protocols"]
+        assert [c["id"] for c in claims] == (
+            [1, 2, 3, 4, 5, 6, 7, 8] if multi else [1, 2, 3, 4, 7, 8]
+        )
+        pt = [r for r in runs if r["protocol"] == protocol and r["method"] == "pt-irl"]
+        assert {(r["ic"], r["deadline"]) for r in pt} == {
+            (ic, d)
+            for ic in (("nominal", "|x0|=2.40") if multi else ("nominal",))
+            for d in DEADLINES
+        }
     cert = report["certificates"]
     assert set(cert) == {"2.2", "10.0"}
     for c in cert.values():
@@ -512,8 +525,9 @@ def test_quick_writes_every_figure_as_png_and_pdf(
 ) -> None:
     out, report, _ = quick_run
     others = [p for p in report["claims_by_protocol"] if p != report["headline_protocol"]]
+    multi = ["multi_ic_norms_deadline-search"]
     apart = [f"methods_{kind}_{p}" for p in others for kind in ("norms", "controls")]
-    for stem in (*FIGURES, *apart):
+    for stem in (*FIGURES, *multi, *apart):
         for ext in ("png", "pdf"):
             path = out / f"{stem}.{ext}"
             assert path.is_file(), path
@@ -521,7 +535,7 @@ def test_quick_writes_every_figure_as_png_and_pdf(
             assert f"{stem}.{ext}" in report["figures"]
     # the CLI draws the other protocols' comparisons in a second process: they come back
     # in figure order, each once
-    stems = [*FIGURES[:7], *apart, "references_norms", "sigma_min"]
+    stems = [*FIGURES[:5], *multi, *FIGURES[5:7], *apart, "references_norms", "sigma_min"]
     assert report["figures"] == [f"{stem}.{ext}" for stem in stems for ext in ("png", "pdf")]
 
 

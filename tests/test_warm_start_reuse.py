@@ -64,7 +64,8 @@ def test_the_warm_start_alone_is_the_preparation_s_bit_for_bit() -> None:
     np.testing.assert_array_equal(alone.weights, ref.weights)
     assert alone.rng_state == ref.rng_state
     assert (alone.data_time, alone.key) == (ref.data_time, ref.key)
-    assert messages and "2 policy-iteration rounds with λx = 0" in messages[0]
+    assert messages
+    assert "2 policy-iteration rounds with λx = 0" in messages[0]
     _same_preparation(full, prepare_scenario(sc, warm_start=alone))
     # the warm start moved the weights: the comparison is not of two untouched starts
     w_start = prepare_scenario(_scenario(learner={"warm_start": "none"})).weights

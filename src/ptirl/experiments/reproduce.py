@@ -9,8 +9,9 @@ What is run
       and ``10 s``, nominal ``x0``, 12 s, under the paper's attack and disturbance.
     * Five initial states with ``‖x0‖ ≈ 0.55, 1.02, 1.48, 1.94, 2.40``: the nominal direction
       scaled (the nominal state itself has ``‖x0‖ = 1.9418 ≈ 1.94`` and is used unscaled as
-      the fourth level), for both deadlines (PT-IRL, headline protocol; the paper's
-      multi-IC test is PT-IRL's, the baselines start from the nominal x0).
+      the fourth level), for both deadlines (PT-IRL, under the headline protocol and
+      ``deadline-search``, :data:`MULTI_IC_PROTOCOLS`; the paper's multi-IC test is
+      PT-IRL's, the baselines start from the nominal x0).
     * The baselines (docs/baselines.md, :data:`BASELINES`), each a method with its own law
       and its own cost, neither derived from a deadline: fixed-time IRL (the same two-power
       law with the fixed gain :data:`FIXED_TIME_GAIN`, and the state penalty with the fixed
@@ -113,6 +114,7 @@ __all__ = [
     "HEADLINE_PROTOCOL",
     "IC_LEVELS",
     "METHODS",
+    "MULTI_IC_PROTOCOLS",
     "PAPER_DESIGN",
     "PROTOCOLS",
     "Protocol",
@@ -360,6 +362,11 @@ DEADLINE_TASK_GROUPS: tuple[tuple[str, ...], ...] = (
 #: starts at the fixed point of the same stack and has nothing left to learn, so those
 #: claims would test nothing.
 HEADLINE_PROTOCOL = "warm-start"
+#: The protocols whose PT-IRL runs also start from every level of :data:`IC_LEVELS` (the
+#: multi-initial-condition test, claims 5 and 6): the headline, and ``deadline-search``, the
+#: variant that meets claim 3, so that claims 3, 4 and 5 are scored on one protocol. At
+#: T_p = 10 s ``deadline-search``'s runs are ``policy-search``'s policy (the term is empty).
+MULTI_IC_PROTOCOLS = (HEADLINE_PROTOCOL, "deadline-search")
 
 #: Coarser settings of ``--quick`` (CI smoke test): the numbers are not the reproduction's.
 QUICK_LEARNER = {"bank_windows": 250, "warm_start_rounds": 1}
@@ -1275,7 +1282,7 @@ def _deadline_task(
     frozen_runs = math.isclose(deadline, 2.2) and not quick
     scenarios = {p: scenario_for(deadline, p, quick=quick) for p in protocols}
     n_runs = sum(
-        (len(levels) if p == HEADLINE_PROTOCOL else 1)
+        (len(levels) if p in MULTI_IC_PROTOCOLS else 1)
         + (frozen_runs and not _applies_fixed_policy(sc))
         for p, sc in scenarios.items()
     )
@@ -1303,7 +1310,7 @@ def _deadline_task(
         if out["warm_start"] is None and warm is not None:
             out["warm_start"] = np.asarray(warm.weights).tolist()
         ics = initial_states(sc.simulation.x0, levels)
-        if protocol != HEADLINE_PROTOCOL:
+        if protocol not in MULTI_IC_PROTOCOLS:
             ics = [ic for ic in ics if ic[0] == "nominal"]
         nominal: RunRecord | None = None
         for label, x0 in ics:
@@ -1857,13 +1864,14 @@ def reproduce(
             window=p.window,
             r_x=base.simulation.r_x,
             u_bar=float(min(base.game.u_bar)),
-            multi_ic=protocol == HEADLINE_PROTOCOL,
+            multi_ic=protocol in MULTI_IC_PROTOCOLS,
         )
         for protocol in protocols
     }
     settings = {
         "deadlines": list(DEADLINES),
         "ic_levels": list(levels),
+        "multi_ic_protocols": [p for p in protocols if p in MULTI_IC_PROTOCOLS],
         "ic_rule": "nominal direction scaled to each level; the 1.94 level is the nominal x0 "
         f"itself (‖x0‖ = {np.linalg.norm(base.simulation.x0):.4f})",
         "fixed_time_gain": FIXED_TIME_GAIN,
@@ -1999,26 +2007,31 @@ def figure_builders(repro: Reproduction) -> dict[str, Callable[[], Any]]:
         builders["attack_disturbance"] = lambda: plotting.plot_exogenous(
             any_rec.result.trajectory, list(DEADLINES)
         )
-    ic_panels = []
-    for d in DEADLINES:
-        curves = [
-            (f"‖x0‖ = {r.row['x0_norm']:.2f}", r.result.trajectory)
-            for r in sorted(
-                (
-                    r
-                    for r in repro.records
-                    if r.protocol == head
-                    and r.method == "pt-irl"
-                    and math.isclose(r.row["deadline"], d)
-                    and len(r.result.trajectory.t) > 1
-                ),
-                key=lambda r: r.row["x0_norm"],
+    for protocol in (p for p in repro.protocols if p in MULTI_IC_PROTOCOLS):
+        ic_panels = []
+        for d in DEADLINES:
+            curves = [
+                (f"‖x0‖ = {r.row['x0_norm']:.2f}", r.result.trajectory)
+                for r in sorted(
+                    (
+                        r
+                        for r in repro.records
+                        if r.protocol == protocol
+                        and r.method == "pt-irl"
+                        and math.isclose(r.row["deadline"], d)
+                        and len(r.result.trajectory.t) > 1
+                    ),
+                    key=lambda r: r.row["x0_norm"],
+                )
+            ]
+            if curves:
+                where = "PT-IRL" if protocol == head else f"PT-IRL, {protocol}"
+                ic_panels.append((f"{where}, $T_p$ = {d:g} s", d, curves))
+        if ic_panels:
+            suffix = "" if protocol == head else f"_{protocol}"
+            builders[f"multi_ic_norms{suffix}"] = functools.partial(
+                plotting.plot_norm_comparison, ic_panels, r_x=r_x
             )
-        ]
-        if curves:
-            ic_panels.append((f"PT-IRL, $T_p$ = {d:g} s", d, curves))
-    if ic_panels:
-        builders["multi_ic_norms"] = lambda: plotting.plot_norm_comparison(ic_panels, r_x=r_x)
     for protocol in repro.protocols:
         cmp_panels = []
         for d in DEADLINES:
@@ -2121,10 +2134,16 @@ def report_markdown(repro: Reproduction, report: Mapping[str, Any] | None = None
         if protocol == head:
             continue
         other = repro.claims[protocol]
+        multi = ", ".join(f"`{p}`" for p in repro.protocols if p in MULTI_IC_PROTOCOLS)
         add(
             f"### The same claims under `{protocol}` ({sum(c['pass'] for c in other)} of "
-            f"{len(other)} pass; claims 5 and 6 need the multi-IC runs, done under "
-            f"`{head}` only)\n"
+            f"{len(other)} pass"
+            + (
+                ""
+                if protocol in MULTI_IC_PROTOCOLS
+                else f"; claims 5 and 6 need the multi-IC runs, done under {multi} only"
+            )
+            + ")\n"
         )
         add(
             _md_table(
@@ -2236,7 +2255,9 @@ def report_markdown(repro: Reproduction, report: Mapping[str, Any] | None = None
     add("## Run table\n")
     add(
         f"Initial states: {repro.settings['ic_rule']}. The multi-IC runs are PT-IRL's (the "
-        "paper's multi-IC test); the baselines start from the nominal x0.\n"
+        "paper's multi-IC test), under "
+        + ", ".join(f"`{p}`" for p in repro.protocols if p in MULTI_IC_PROTOCOLS)
+        + "; the baselines start from the nominal x0.\n"
     )
     add(
         _md_table(
@@ -2728,9 +2749,13 @@ def reproduction_inputs(repro: Reproduction) -> dict[str, Any]:
 
 def _drawn_apart(stem: str) -> bool:
     """The figures the second process of :func:`write_reproduction` draws (``jobs > 1``):
-    the method comparisons of the protocols after the headline, about a third of the
-    drawing time, so that it finishes with the main process despite its start (~3 s)."""
-    return stem.startswith("methods_") and stem not in ("methods_norms", "methods_controls")
+    the method comparisons and multi-IC figures of the protocols after the headline, about a
+    third of the drawing time, so that it finishes with the main process despite its start
+    (~3 s)."""
+    return stem.startswith(("methods_", "multi_ic_norms_")) and stem not in (
+        "methods_norms",
+        "methods_controls",
+    )
 
 
 def _draw_figures(repro: Reproduction, out: Path, stems: Sequence[str]) -> dict[str, list[str]]:
