@@ -132,6 +132,7 @@ __all__ = [
     "default_jobs",
     "design_entries",
     "evaluate_claims",
+    "figure_builders",
     "initial_states",
     "make_figures",
     "report_markdown",
@@ -400,6 +401,11 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     # ... and what the measured-cost policy search makes of it (protocol "policy-search")
     "policy-search, quadratic + ‖x‖ + ‖x‖^1.5": {
         "learner": dict(PROTOCOLS["policy-search"].learner),
+        "basis": dict(REFERENCE_NORMS),
+    },
+    # ... and with the deadline term of "deadline-search"
+    "deadline-search, quadratic + ‖x‖ + ‖x‖^1.5": {
+        "learner": dict(PROTOCOLS["deadline-search"].learner),
         "basis": dict(REFERENCE_NORMS),
     },
     # why the searched policy keeps acting: the online critic's own fixed point

@@ -691,12 +691,9 @@ def compute_warm_start(sc: Scenario, *, progress: Callable[[str], None] | None =
         "n_windows": lrn.bank_windows,
         "rng": np.random.default_rng(sc.seed),
     }
+    say = progress or (lambda msg: None)
     w0 = jnp.asarray(built.weights)
-    return _warm_start(sc, built.plant, bank_ctrl, built.design, w0, bank, progress or _quiet)
-
-
-def _quiet(msg: str) -> None:
-    """A progress sink that drops every message."""
+    return _warm_start(sc, built.plant, bank_ctrl, built.design, w0, bank, say)
 
 
 def prepare_scenario(
