@@ -189,6 +189,18 @@ def test_the_screened_maximize_policy_keeps_exactly_the_unscreened_stack(
     assert (low < share <= high) if high > 0 else share == 0.0, share
 
 
+def test_the_screen_works_for_a_one_function_basis() -> None:
+    """N = 1: the compression is the candidate itself; the stack is the unscreened one."""
+    rows = 0.1 * np.random.default_rng(5).normal(size=(120, 1))
+    start = ReplayStack(jnp.asarray(rows[:8]), jnp.zeros(8), jnp.ones(8, dtype=bool))
+    shipped = _scan(lambda s, w, c: record(s, w, c, jnp.asarray(True), "maximize"), start, rows)
+    plain = _scan(lambda s, w, c: _swap(s, w, c), start, rows)
+    np.testing.assert_array_equal(np.asarray(shipped.omega), np.asarray(plain.omega))
+    assert not np.array_equal(np.asarray(shipped.omega), rows[:8])  # offers were taken
+    stack = select_informative(jnp.asarray(rows), jnp.zeros(120), 8)
+    assert float(informativity(stack)[0]) > float(informativity(start)[0])
+
+
 @settings(max_examples=60, deadline=None)
 @given(
     st.integers(min_value=0, max_value=2**31 - 1),

@@ -120,13 +120,16 @@ def _screened_swap(s: ReplayStack, omega: jnp.ndarray, target: jnp.ndarray) -> R
 
 
 def _ritz_bounds(s: ReplayStack, omega: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """``(λ_min(VᵀM_jV) for each j, eigenvalues of G)`` for :func:`_screened_swap`."""
+    """``(λ_min(VᵀM_jV) for each j, eigenvalues of G)`` for :func:`_screened_swap` (for a
+    one-function basis ``V = [1]`` and the "bound" is ``M_j`` itself)."""
     gram = _gram(s.omega, s.filled)
     lam_g, vec = jnp.linalg.eigh(gram)
     v = vec[:, :2]
     c = v.T @ gram @ v
     p_old, p_new = s.omega @ v, omega @ v
     a = c[0, 0] - p_old[:, 0] ** 2 + p_new[0] ** 2
+    if v.shape[1] == 1:
+        return a, lam_g
     d = c[1, 1] - p_old[:, 1] ** 2 + p_new[1] ** 2
     b = c[0, 1] - p_old[:, 0] * p_old[:, 1] + p_new[0] * p_new[1]
     return 0.5 * (a + d) - jnp.sqrt(0.25 * (a - d) ** 2 + b**2), lam_g
