@@ -10,6 +10,7 @@ import pytest
 
 from ptirl.experiments.runner import (
     ScenarioError,
+    _build,
     at_deadline,
     compute_warm_start,
     prepare_scenario,
@@ -67,9 +68,8 @@ def test_the_warm_start_alone_is_the_preparation_s_bit_for_bit() -> None:
     assert messages
     assert "2 policy-iteration rounds with λx = 0" in messages[0]
     _same_preparation(full, prepare_scenario(sc, warm_start=alone))
-    # the warm start moved the weights: the comparison is not of two untouched starts
-    w_start = prepare_scenario(_scenario(learner={"warm_start": "none"})).weights
-    assert not np.allclose(alone.weights, np.asarray(w_start))
+    # the warm start moved the weights from W0: the comparison is not of two untouched starts
+    assert not np.allclose(alone.weights, _build(sc).weights)
 
 
 @pytest.mark.parametrize(
