@@ -16,7 +16,7 @@ disturbance, online PT-IRL alongside). The penalty needs the measured state only
 learner's boundary holds: no f.
 
     python research/deadline_search.py --seeds 0,1,2,3,4 --beta 10 [--form hinge|sq|log]
-        [--norms] [--with-attack] [--check]
+        [--norms [--quad-warm]] [--method fixed-time-irl|adp-irl] [--with-attack] [--check]
 
 ``--with-attack`` is a diagnostic, not a learner: the search's experiments then run under
 the paper's attack and disturbance, the very realisation of the claim's run.
@@ -25,6 +25,7 @@ Results of the session that wrote it: docs/results.md, "A deadline in the search
 """
 
 import argparse
+import dataclasses
 import time
 
 import jax
@@ -48,6 +49,12 @@ ap.add_argument(
     help="diagnostic, not a learner: run the search's experiments under the paper's attack "
     "and disturbance (the test's own realisation), to see whether training without them is "
     "what makes the searched tails unreliable",
+)
+ap.add_argument(
+    "--quad-warm",
+    action="store_true",
+    help="with --norms: fit the warm start on the quadratic monomials only (the norms' weights "
+    "start at 0), as research/sliding_search.py --quad-warm",
 )
 ap.add_argument(
     "--check",
@@ -104,6 +111,23 @@ def scenario(seed, **learner):
     return Scenario.model_validate(data)
 
 
+if args.quad_warm:
+    if not args.norms:
+        raise SystemExit("--quad-warm needs --norms")
+    # the full richer-basis warm start is a poor policy (its objective starts at 839 and
+    # 1.2e6 at seeds 0 and 1); fit the λx = 0 value on the quadratic part, norms at 0
+    _pi_warm_start = runner.pi_warm_start
+
+    def quad_warm_start(sc, plant, bank_ctrl, res, w, bank):
+        data = sc.model_dump()
+        data["basis"].update(norm_powers=[])
+        quad = runner.build_basis(Scenario.model_validate(data), plant.n_state)
+        ctrl = dataclasses.replace(bank_ctrl, basis=quad)
+        wq, time_s = _pi_warm_start(sc, plant, ctrl, res, np.asarray(w)[: quad.size], bank)
+        return np.concatenate([np.asarray(wq), np.zeros(np.asarray(w).size - quad.size)]), time_s
+
+    runner.pi_warm_start = quad_warm_start
+
 if args.check:
     sc = scenario(0, policy_search_iterations=0)
     prep = runner.prepare_scenario(sc)
@@ -136,7 +160,8 @@ for seed in (int(s) for s in args.seeds.split(",")):
     m, ps = res.metrics, res.metrics["policy_search"]
     norm = m["state_norm_at_deadline"]
     print(
-        f"seed {seed} (beta {args.beta:g}, {args.form}, {'norms' if args.norms else 'quad'}"
+        f"seed {seed} ({args.method}, beta {args.beta:g}, {args.form}, "
+        f"{'norms' if args.norms else 'quad'}{', quad-warm' if args.quad_warm else ''}"
         f"{', with attack' if args.with_attack else ''}): "
         + (f"‖x(2.2)‖ = {norm:.4f}" if norm is not None else f"{res.status}: {res.reason}")
         + f", entry {m['entry_time']} s, max|u| = {m['max_abs_u']:.6f}; search objective "
