@@ -33,34 +33,25 @@ import jax.numpy as jnp
 from ptirl.experiments import protocol as P
 from ptirl.experiments import runner as R
 from ptirl.experiments.scenario import BUILTIN
-from ptirl.learner.replay import ReplayStack, _hopeless, _swap, record
+from ptirl.learner.replay import ReplayStack, _hopeless, _swap, record, select_informative
 
 
-def _passes(step, omega: jnp.ndarray, target: jnp.ndarray, k: int, passes: int = 2):
-    """``passes`` sweeps of ``step`` over the bank from an empty stack (as select_informative)."""
+def _unscreened(omega: jnp.ndarray, target: jnp.ndarray, k: int, passes: int = 2):
+    """``select_informative`` before the screen: the first ``k`` windows fill the stack (what
+    the policy's append does), then every offer goes to :func:`_swap`, ``passes`` times."""
 
     def body(st: ReplayStack, row: tuple[jnp.ndarray, jnp.ndarray]):
-        return step(st, row[0], row[1]), None
+        return _swap(st, row[0], row[1]), None
 
     @jax.jit
     def run(om: jnp.ndarray, tg: jnp.ndarray) -> ReplayStack:
-        st = ReplayStack.empty(k, om.shape[1])
-        for _ in range(passes):
+        st = ReplayStack(om[:k], tg[:k], jnp.ones(k, dtype=bool))
+        st = jax.lax.scan(body, st, (om[k:], tg[k:]))[0]
+        for _ in range(passes - 1):
             st = jax.lax.scan(body, st, (om, tg))[0]
         return st
 
     return lambda: jax.block_until_ready(run(omega, target))
-
-
-def _unscreened(st: ReplayStack, w: jnp.ndarray, c: jnp.ndarray) -> ReplayStack:
-    """The policy before the screen: append until full, then :func:`_swap` on every offer."""
-    count = jnp.sum(st.filled)
-
-    def append(s: ReplayStack) -> ReplayStack:
-        j = jnp.minimum(count, s.size - 1)
-        return ReplayStack(s.omega.at[j].set(w), s.target.at[j].set(c), s.filled.at[j].set(True))
-
-    return jax.lax.cond(count >= st.size, lambda s: _swap(s, w, c), append, st)
 
 
 def main() -> None:
@@ -76,10 +67,11 @@ def main() -> None:
     x0s = P.sample_ball(sc.learner.bank_windows, built.plant.n_state, sc.learner.bank_radius, rng)
     omega, target = P.collect_bank(built.plant, ctrl, jnp.asarray(built.weights), x0s)
     k = sc.design.stack_size
-    screened = _passes(
-        lambda st, w, c: record(st, w, c, jnp.asarray(True), "maximize"), omega, target, k
-    )
-    plain = _passes(_unscreened, omega, target, k)
+
+    def screened() -> ReplayStack:
+        return jax.block_until_ready(select_informative(omega, target, k))  # the shipped path
+
+    plain = _unscreened(omega, target, k)
     a, b = screened(), plain()  # compile both
     np.testing.assert_array_equal(np.asarray(a.omega), np.asarray(b.omega))
     np.testing.assert_array_equal(np.asarray(a.target), np.asarray(b.target))

@@ -1358,7 +1358,7 @@ def _deadline_task(
         if math.isclose(deadline, 2.2) and nominal is not None and protocol in out["weights"]:
             say(f"{tag}, {protocol}: its learned policy on the references' closed-loop problem")
             out["learned_references"][protocol] = _learned_reference_row(
-                protocol, nominal.result.weights_initial, quick
+                protocol, prep, nominal.result.weights_initial
             )
         if frozen_runs and not _applies_fixed_policy(sc):
             # the policy at the start of the online run, frozen: what online learning adds
@@ -1632,21 +1632,20 @@ def _reference_task(name: str, quick: bool, progress: Progress | None = None) ->
     return {"row": row, "path": ref}
 
 
-def _learned_reference_row(protocol: str, weights: Any, quick: bool) -> dict[str, Any]:
+def _learned_reference_row(protocol: str, prep: PreparedScenario, weights: Any) -> dict[str, Any]:
     """A learned policy (``weights``: those at the start of ``protocol``'s online run,
-    T_p = 2.2) on the closed-loop problem of the policy references: its cost on the same
-    footing. Computed in the deadline's task, next to the run it comes from."""
+    T_p = 2.2, prepared as ``prep``) on the closed-loop problem of the policy references: its
+    cost on the same footing. Computed in the deadline's task, next to the run it comes from."""
     spec = REFERENCES["best policy of the critic's basis for the game's cost"]
-    sc = scenario_for(2.2, protocol, quick=quick)
-    built = _build(sc)  # the protocol's own basis
+    sim = prep.scenario.simulation
     run = evaluate_policy(
-        built.plant,
-        built.basis,
-        built.game,
-        [sc.simulation.x0],
+        prep.plant,
+        prep.basis,  # the protocol's own basis
+        prep.controller.game,
+        [sim.x0],
         weights,
-        attack=built.attack,
-        disturbance=built.disturbance,
+        attack=prep.attack,
+        disturbance=prep.disturbance,
         horizon=spec["horizon"],
         dt=spec["dt"],
     )
@@ -1655,8 +1654,8 @@ def _learned_reference_row(protocol: str, weights: Any, quick: bool) -> dict[str
         "learned-policy-cost",
         run,
         hold=spec["dt"],
-        basis_size=built.basis.size,
-        r_x=sc.simulation.r_x,
+        basis_size=prep.basis.size,
+        r_x=sim.r_x,
         iterations=0,
         converged=True,
         message="evaluated, not optimised",
