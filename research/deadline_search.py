@@ -17,6 +17,10 @@ learner's boundary holds: no f.
 
     python research/deadline_search.py --seeds 0,1,2,3,4 --beta 10 [--form hinge|sq|log]
         [--norms [--quad-warm]] [--method fixed-time-irl|adp-irl] [--with-attack] [--check]
+        [--starts N] [--dt DT] [--restarts K]
+
+``--starts`` and ``--dt`` change the search's experiments per measurement and their step;
+``--restarts`` restarts L-BFGS-B with a fresh memory after a failed line search.
 
 ``--with-attack`` is a diagnostic, not a learner: the search's experiments then run under
 the paper's attack and disturbance, the very realisation of the claim's run.
@@ -55,6 +59,27 @@ ap.add_argument(
     action="store_true",
     help="with --norms: fit the warm start on the quadratic monomials only (the norms' weights "
     "start at 0), as research/sliding_search.py --quad-warm",
+)
+ap.add_argument(
+    "--starts",
+    type=int,
+    default=None,
+    help="experiments per cost measurement (learner.policy_search_starts; default: the "
+    "protocol's 16)",
+)
+ap.add_argument(
+    "--dt",
+    type=float,
+    default=None,
+    help="RK4 step of the search's experiments (learner.policy_search_dt; default: the "
+    "protocol's 4 ms)",
+)
+ap.add_argument(
+    "--restarts",
+    type=int,
+    default=0,
+    help="restart L-BFGS-B with a fresh memory from where it stopped, up to this many times, "
+    "while it stops on a failed line search (ABNORMAL) after lowering the measured cost",
 )
 ap.add_argument(
     "--check",
@@ -106,6 +131,10 @@ def scenario(seed, **learner):
         data = baseline_scenario(args.method, "policy-search").model_dump()
     if args.norms:
         data["basis"].update(REFERENCE_NORMS)
+    if args.starts is not None:
+        data["learner"]["policy_search_starts"] = args.starts
+    if args.dt is not None:
+        data["learner"]["policy_search_dt"] = args.dt
     data["learner"].update(learner)
     data["seed"] = seed
     return Scenario.model_validate(data)
@@ -127,6 +156,30 @@ if args.quad_warm:
         return np.concatenate([np.asarray(wq), np.zeros(np.asarray(w).size - quad.size)]), time_s
 
     runner.pi_warm_start = quad_warm_start
+
+if args.restarts:
+    _search = runner.measured_cost_search
+
+    def restarting_search(measure, w0, *, maxiter, **kw):
+        found = _search(measure, w0, maxiter=maxiter, **kw)
+        its, evals, start = found.iterations, found.evaluations, found.start_cost
+        for _ in range(args.restarts):
+            stuck = found.cost >= found.start_cost  # this leg made no progress
+            if stuck or not found.message.startswith("ABNORMAL") or its >= maxiter:
+                break
+            before = found.cost
+            found = _search(measure, found.weights, maxiter=maxiter - its, **kw)
+            its, evals = its + found.iterations, evals + found.evaluations
+            print(f"  restart: J {before:.5g} -> {found.cost:.5g} ({found.message})", flush=True)
+        return dataclasses.replace(
+            found,
+            start_weights=np.asarray(w0),
+            start_cost=start,
+            iterations=its,
+            evaluations=evals,
+        )
+
+    runner.measured_cost_search = restarting_search
 
 if args.check:
     sc = scenario(0, policy_search_iterations=0)
@@ -162,10 +215,13 @@ for seed in (int(s) for s in args.seeds.split(",")):
     print(
         f"seed {seed} ({args.method}, beta {args.beta:g}, {args.form}, "
         f"{'norms' if args.norms else 'quad'}{', quad-warm' if args.quad_warm else ''}"
-        f"{', with attack' if args.with_attack else ''}): "
+        f"{', with attack' if args.with_attack else ''}"
+        f"{f', {args.starts} starts' if args.starts is not None else ''}"
+        f"{f', dt {args.dt:g}' if args.dt is not None else ''}): "
         + (f"‖x(2.2)‖ = {norm:.4f}" if norm is not None else f"{res.status}: {res.reason}")
         + f", entry {m['entry_time']} s, max|u| = {m['max_abs_u']:.6f}; search objective "
-        f"{ps['start_cost']:.4g} -> {ps['cost']:.4g} in {ps['iterations']} iterations; "
+        f"{ps['start_cost']:.4g} -> {ps['cost']:.4g} in {ps['iterations']} iterations "
+        f"({ps['message']}); "
         f"{time.perf_counter() - t0:.0f} s; starts inside r_x at T_p: "
         f"{float(SHARE['fn'](jnp.asarray(ps['weights']))):.0%}",
         flush=True,
