@@ -144,6 +144,12 @@ def test_claim_4_needs_the_peak_near_the_bound_and_the_bound_everywhere() -> Non
     rows = _paper_like()
     _modify(rows, "adp-irl", 10.0, "nominal", u_bound_respected=False)
     assert not claim_4(rows)["pass"]
+    # a run that left Ω at 0.16 s had its peak at the bound, but it is not the claim's run
+    rows = _paper_like()
+    _modify(rows, "pt-irl", 2.2, "nominal", status="failed", reason="state left Ω")
+    entry = claim_4(rows)
+    assert not entry["pass"]
+    assert "PT-IRL run at T_p = 2.2 s stopped (failed: state left Ω)" in entry["measured"]
 
 
 def test_claim_5_fails_when_one_ic_never_enters() -> None:
@@ -181,6 +187,12 @@ def test_claim_8_needs_baseline_peaks_near_6() -> None:
     rows = _paper_like()
     _modify(rows, "fixed-time-irl", 2.2, "nominal", max_abs_u=7.99)
     assert not claim_8(rows)["pass"]
+    for method in METHODS:  # the peaks of a stopped run are not the claim's
+        rows = _paper_like()
+        _modify(rows, method, 2.2, "nominal", status="failed", reason="state left Ω")
+        entry = claim_8(rows)
+        assert not entry["pass"], method
+        assert "stopped (failed: state left Ω)" in entry["measured"]
 
 
 def test_claims_1_and_2() -> None:
@@ -198,6 +210,13 @@ def test_claims_1_and_2() -> None:
     assert claim_2(same)["pass"]
     slow = {2.2: dict(same[2.2], path_fraction=0.3), 10.0: same[10.0]}
     assert not claim_2(slow)["pass"]
+    # the same weights from a run that stopped early: a partial path is not the claim's
+    runs = [_row("pt-irl", d, "nominal", 1.94, 0.01, 1.0, 7.9) for d in (2.2, 10.0)]
+    assert claim_2(same, runs=runs)["pass"]
+    runs[1]["status"] = "failed"
+    entry = claim_2(same, runs=runs)
+    assert not entry["pass"]
+    assert "run at T_p = 10 s stopped" in entry["measured"]
     apart = {2.2: same[2.2], 10.0: dict(same[10.0], w_final=w * 2.0)}
     assert not claim_2(apart)["pass"]
 
@@ -572,6 +591,92 @@ def test_quick_directory_has_a_manifest_that_ptirl_show_verifies(
     assert "report.md" in capsys.readouterr().err
 
 
+def test_the_seed_reaches_every_scenario_and_the_default_is_the_built_in_one() -> None:
+    from ptirl.experiments import reproduce as R
+    from ptirl.experiments.scenario import BUILTIN
+
+    # the default reproduction keeps the built-in scenarios' seed, so its numbers stay
+    for d in DEADLINES:
+        assert scenario_for(d, "warm-start").seed == BUILTIN[f"paper-tp{d:g}"].seed == 0
+    for p in PROTOCOLS:
+        assert scenario_for(2.2, p, seed=7).seed == 7
+        assert all(baseline_scenario(m, p, seed=7).seed == 7 for m in BASELINES)
+    assert R._variant_scenario({"learner": {"bank_windows": 300}}, quick=True, seed=7).seed == 7
+    # ... and the manifest's scenarios carry the reproduction's seed
+    repro = R.Reproduction(
+        quick=True,
+        headline="warm-start",
+        protocols=tuple(PROTOCOLS),
+        designs={},
+        records=[],
+        stacks={},
+        weights={},
+        claims={},
+        design_numbers=[],
+        certificates={},
+        variants=[],
+        settings={},
+        wall_time_s=0.0,
+        seed=7,
+    )
+    inputs = R.reproduction_inputs(repro)
+    assert inputs["reproduce"]["seed"] == 7
+    assert {sc["seed"] for sc in inputs["scenarios"].values()} == {7}
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True])
+def test_a_bad_seed_is_refused_before_any_work(seed: Any) -> None:
+    from ptirl.experiments import reproduce as R
+
+    with pytest.raises(ValueError, match="seed"):
+        R.reproduce(quick=True, jobs=1, seed=seed)
+
+
+def test_the_cli_refuses_a_negative_seed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "results"
+    assert main(["reproduce", "--quick", "--seed", "-1", "--out", str(out)]) == 2
+    assert "--seed = -1" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_a_quick_run_at_another_seed_changes_the_data_and_nothing_else(
+    quick_run: tuple[Path, dict[str, Any], str], tmp_path: Path
+) -> None:
+    _, report0, _ = quick_run
+    out = tmp_path / "results"
+    assert main(["reproduce", "--quick", "--seed", "1", "--jobs", "1", "--out", str(out)]) == 0
+    report1 = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
+    assert report1["settings"]["seed"] == 1
+    assert report0["settings"]["seed"] == 0
+    assert manifest["reproduce"]["seed"] == 1
+    assert {sc["seed"] for sc in manifest["scenarios"].values()} == {1}
+    assert "`ptirl reproduce --quick --seed 1`" in (out / "report.md").read_text(encoding="utf-8")
+    # the same table of runs, with other data: the seed draws the banks, the probing signal
+    # and the searches' starts
+    key = ("protocol", "method", "deadline", "ic")
+    runs0 = {tuple(r[k] for k in key): r for r in report0["runs"]}
+    runs1 = {tuple(r[k] for k in key): r for r in report1["runs"]}
+    assert set(runs0) == set(runs1)
+    moved = [k for k in runs0 if runs0[k]["weight_change"] != runs1[k]["weight_change"]]
+    assert len(moved) > len(runs0) // 2, moved
+    assert {s["sigma_min"] for s in report0["stacks"]["warm-start"].values()} != {
+        s["sigma_min"] for s in report1["stacks"]["warm-start"].values()
+    }
+    # what does not depend on the seed is equal: the design, and the model-based references
+    assert report1["design_numbers"] == report0["design_numbers"]
+    refs0 = {r["name"]: r for r in report0["references"] if "learned" not in r["objective"]}
+    refs1 = {r["name"]: r for r in report1["references"] if "learned" not in r["objective"]}
+    assert refs0
+    assert set(refs0) == set(refs1)
+    for name, r in refs0.items():
+        assert refs1[name]["state_norm_at_2.2"] == r["state_norm_at_2.2"], name
+    assert report1["all_runs_respect_u_bound"]
+
+
 def test_a_baseline_whose_protocol_stops_is_reported_not_fatal(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -583,7 +688,7 @@ def test_a_baseline_whose_protocol_stops_is_reported_not_fatal(
 
     monkeypatch.setattr(R, "prepare_scenario", stop)
     lines: list[str] = []
-    out = R._baselines_task(("adp-irl",), True, ("warm-start",), progress=lines.append)
+    out = R._baselines_task(("adp-irl",), True, 0, ("warm-start",), progress=lines.append)
     adp = out["adp-irl"]
     assert adp["records"] == []
     assert adp["info"] == {

@@ -9,14 +9,15 @@ from typing import Any
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """``ptirl reproduce [--out DIR] [--quick] [--variants] [--force]``."""
+    """``ptirl reproduce [--out DIR] [--quick] [--variants] [--seed N] [--jobs N] [--force]``."""
     p = subparsers.add_parser(
         "reproduce",
         help="reproduce the paper's experiment: runs, baselines, figures and a claims report",
         description="Run the paper's experiment (§VI): PT-IRL at T_p = 2.2 s and 10 s, five "
         "initial conditions, the fixed-time IRL and ADP-IRL baselines on the same data, under "
-        "two data protocols; write every figure (PNG and PDF), report.json and report.md with "
-        "each claim of the paper next to the measured value. Progress goes to stderr.",
+        "four data protocols, and model-based references; write every figure (PNG and PDF), "
+        "report.json and report.md with each claim of the paper next to the measured value. "
+        "Progress goes to stderr.",
     )
     p.add_argument(
         "--out", metavar="DIR", default="results", help="results directory [default: results]"
@@ -31,6 +32,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--variants",
         action="store_true",
         help="also run the design variants at T_p = 2.2 s (a few minutes more)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        metavar="N",
+        help="seed of every run: data banks, probing signal, the policy searches' starts "
+        "(the paper's numbers are scored at the default) [default: 0]",
     )
     p.add_argument(
         "--jobs",
@@ -61,7 +70,15 @@ def _run_reproduce(args: argparse.Namespace) -> int:
     started = ManifestStart("reproduce", {})
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs = {args.jobs}: must be an integer >= 1")
-    repro = reproduce(quick=args.quick, variants=args.variants, jobs=args.jobs, progress=_progress)
+    if args.seed < 0:
+        raise ValueError(f"--seed = {args.seed}: must be an integer >= 0")
+    repro = reproduce(
+        quick=args.quick,
+        variants=args.variants,
+        jobs=args.jobs,
+        seed=args.seed,
+        progress=_progress,
+    )
     _progress(f"writing figures and reports to {out}")
     report = write_reproduction(
         repro, out, force=args.force, started=started, jobs=repro.settings["jobs"]
@@ -69,7 +86,8 @@ def _run_reproduce(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - start
     claims = report["claims"]
     print(
-        f"reproduction{' (quick)' if args.quick else ''}, headline protocol "
+        f"reproduction{' (quick)' if args.quick else ''}"
+        f"{f', seed {args.seed}' if args.seed else ''}, headline protocol "
         f"{report['headline_protocol']}: {sum(c['pass'] for c in claims)} of {len(claims)} "
         "claims pass"
     )

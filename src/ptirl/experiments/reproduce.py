@@ -76,6 +76,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ptirl._checks import check_int
 from ptirl.design import DesignResult, ResidualConstants, certify, mismatch_coefficients
 from ptirl.experiments.references import (
     BestPolicy,
@@ -432,11 +433,14 @@ Progress = Callable[[str], None]
 # --------------------------------------------------------------------------- building blocks
 
 
-def scenario_for(deadline: float, protocol: str, *, quick: bool = False) -> Scenario:
-    """The built-in paper scenario for ``deadline`` under ``protocol`` (and ``--quick``)."""
+def scenario_for(deadline: float, protocol: str, *, quick: bool = False, seed: int = 0) -> Scenario:
+    """The built-in paper scenario for ``deadline`` under ``protocol`` (and ``--quick``), with
+    ``seed`` (:attr:`Scenario.seed`: the data banks, the probing signal and the policy
+    search's starts; the built-in scenarios have 0)."""
     base = BUILTIN[f"paper-tp{deadline:g}"]
     data = base.model_dump()
     data["name"] = f"{base.name}-{protocol}" + ("-quick" if quick else "")
+    data["seed"] = seed
     data["learner"].update(PROTOCOLS[protocol].learner)
     data["basis"].update(PROTOCOLS[protocol].basis)
     if quick:
@@ -449,12 +453,14 @@ def scenario_for(deadline: float, protocol: str, *, quick: bool = False) -> Scen
     return Scenario.model_validate(data)
 
 
-def baseline_scenario(method: str, protocol: str, *, quick: bool = False) -> Scenario:
+def baseline_scenario(
+    method: str, protocol: str, *, quick: bool = False, seed: int = 0
+) -> Scenario:
     """The scenario of a baseline (:data:`BASELINES`) under ``protocol``: the
     :data:`BASELINE_DEADLINE` scenario with the baseline's law, gain and cost."""
     if method not in BASELINES:
         raise ValueError(f"method = {method!r}; the baselines are {', '.join(BASELINES)}")
-    data = scenario_for(BASELINE_DEADLINE, protocol, quick=quick).model_dump()
+    data = scenario_for(BASELINE_DEADLINE, protocol, quick=quick, seed=seed).model_dump()
     for section, values in BASELINES[method].items():
         data[section].update(values)
     data["name"] = f"{data['name']}-{method}"
@@ -657,6 +663,17 @@ def _inf(v: Any) -> float:
     return math.inf if v is None else float(v)
 
 
+def _stopped(rows: Sequence[Mapping[str, Any]]) -> str:
+    """``"; the run ... stopped (reason)"`` for each of ``rows`` that did not finish its
+    horizon (empty when all did): what a peak or a weight path over a partial run means."""
+    return "".join(
+        f"; the {METHODS.get(str(r['method']), r['method'])} run at T_p = {r['deadline']:g} s "
+        f"stopped ({r['status']}: {r.get('reason')})"
+        for r in rows
+        if r["status"] != "ok"
+    )
+
+
 def claim_1(
     stacks: Mapping[float, Mapping[str, Any]], *, T_E: float, sigma_req: float
 ) -> dict[str, Any]:
@@ -690,9 +707,17 @@ def claim_1(
     )
 
 
-def claim_2(weights: Mapping[float, Mapping[str, Any]], *, window: float = 0.05) -> dict[str, Any]:
+def claim_2(
+    weights: Mapping[float, Mapping[str, Any]],
+    *,
+    window: float = 0.05,
+    runs: Sequence[Mapping[str, Any]] = (),
+) -> dict[str, Any]:
     """Fast critic transient. ``weights``: deadline -> ``{path_fraction, w_final}`` of PT-IRL
-    at the nominal x0 (``path_fraction``: share of ``∫‖Ẇ‖dt`` done by ``window``)."""
+    at the nominal x0 (``path_fraction``: share of ``∫‖Ẇ‖dt`` done by ``window``). ``runs``:
+    those runs' rows; one that stopped before its horizon fails the claim (its weight path
+    is partial)."""
+    stopped = _stopped(runs)
     fr = {d: float(v["path_fraction"]) for d, v in weights.items()}
     ok_fast = bool(fr) and all(f >= 0.5 for f in fr.values())
     rel = None
@@ -700,17 +725,19 @@ def claim_2(weights: Mapping[float, Mapping[str, Any]], *, window: float = 0.05)
         w_a = np.asarray(weights[2.2]["w_final"], dtype=float)
         w_b = np.asarray(weights[10.0]["w_final"], dtype=float)
         rel = float(np.linalg.norm(w_a - w_b)) / max(float(np.linalg.norm(w_b)), 1e-300)
-    ok = ok_fast and rel is not None and rel < 0.1
+    ok = ok_fast and rel is not None and rel < 0.1 and not stopped
     measured = (
         ", ".join(
             f"T_p = {d:g}: {100 * f:.1f} % of the path by {window:g} s" for d, f in fr.items()
         )
         + f"; ‖W_2.2 − W_10‖/‖W_10‖ = {_num(rel)} (final weights)"
+        + stopped
     )
     return _entry(
         2,
         f"for both deadlines at least 50 % of the weight path length ∫‖Ẇ‖dt is done by "
-        f"{window:g} s, and ‖W_2.2(end) − W_10(end)‖/‖W_10(end)‖ < 0.1.",
+        f"{window:g} s, and ‖W_2.2(end) − W_10(end)‖/‖W_10(end)‖ < 0.1 (runs that complete "
+        "their horizon).",
         measured,
         ok,
         path_fraction={str(k): v for k, v in fr.items()},
@@ -754,16 +781,24 @@ def claim_4(rows: Sequence[Mapping[str, Any]], *, u_bar: float = 8.0) -> dict[st
     peak = None if a is None else a["max_abs_u"]
     all_ok = bool(rows) and all(r["u_bound_respected"] for r in rows)
     near = None if a is None else a.get("time_near_bound")
-    ok = a is not None and peak is not None and NEAR_BOUND * u_bar <= peak < u_bar and all_ok
+    ok = (
+        a is not None
+        and a["status"] == "ok"
+        and peak is not None
+        and NEAR_BOUND * u_bar <= peak < u_bar
+        and all_ok
+    )
     measured = (
         f"peak |u| = {_num(peak, '.6g')} (T_p = 2.2, nominal), {_num(near, '.3g')} s with "
         f"max_j |u_j| ≥ {NEAR_BOUND:g} ū before T_p; |u_j| < ū in "
         f"{sum(bool(r['u_bound_respected']) for r in rows)} of {len(rows)} runs"
+        + ("" if a is None else _stopped([a]))
     )
     return _entry(
         4,
-        f"PT-IRL's peak |u| at T_p = 2.2 s (nominal x0) is in [{NEAR_BOUND:g} ū, ū) = "
-        f"[{NEAR_BOUND * u_bar:g}, {u_bar:g}) and |u_j(t)| < ū at every sample of every run.",
+        f"PT-IRL's run at T_p = 2.2 s (nominal x0) completes its horizon with its peak |u| in "
+        f"[{NEAR_BOUND:g} ū, ū) = [{NEAR_BOUND * u_bar:g}, {u_bar:g}), and |u_j(t)| < ū at "
+        "every sample of every run.",
         measured,
         ok,
         max_abs_u=peak,
@@ -863,21 +898,20 @@ def claim_7(rows: Sequence[Mapping[str, Any]], *, r_x: float = 0.04) -> dict[str
 def claim_8(rows: Sequence[Mapping[str, Any]], *, u_bar: float = 8.0) -> dict[str, Any]:
     """Peak |u| at T_p = 2.2: PT-IRL within 10 % of ū; baselines in 6–6.5 ± 10 %."""
     lo, hi = 0.9 * 6.0, 1.1 * 6.5
-    peaks = {
-        m: (None if r is None else r["max_abs_u"])
-        for m, r in ((m, _one(rows, method=m, deadline=2.2, ic="nominal")) for m in METHODS)
-    }
+    runs = {m: _one(rows, method=m, deadline=2.2, ic="nominal") for m in METHODS}
+    peaks = {m: (None if r is None else r["max_abs_u"]) for m, r in runs.items()}
+    stopped = _stopped([r for r in runs.values() if r is not None])
     pt = peaks.get("pt-irl")
-    ok = pt is not None and pt >= NEAR_BOUND * u_bar
+    ok = pt is not None and pt >= NEAR_BOUND * u_bar and not stopped
     for m in ("fixed-time-irl", "adp-irl"):
         v = peaks.get(m)
         ok = ok and v is not None and lo <= v <= hi
-    measured = ", ".join(f"{METHODS[m]} {_num(v, '.6g')}" for m, v in peaks.items())
+    measured = ", ".join(f"{METHODS[m]} {_num(v, '.6g')}" for m, v in peaks.items()) + stopped
     return _entry(
         8,
-        f"at T_p = 2.2 s (nominal x0) PT-IRL's peak |u| ≥ {NEAR_BOUND:g} ū = "
-        f"{NEAR_BOUND * u_bar:g} and each baseline's peak is in [0.9·6, 1.1·6.5] = "
-        f"[{lo:.3g}, {hi:.3g}].",
+        f"at T_p = 2.2 s (nominal x0, runs that complete their horizon) PT-IRL's peak |u| ≥ "
+        f"{NEAR_BOUND:g} ū = {NEAR_BOUND * u_bar:g} and each baseline's peak is in "
+        f"[0.9·6, 1.1·6.5] = [{lo:.3g}, {hi:.3g}].",
         measured,
         ok,
         max_abs_u=peaks,
@@ -900,7 +934,11 @@ def evaluate_claims(
     multi-initial-condition runs (``multi_ic = False``) claims 5 and 6 are left out."""
     entries = [
         claim_1(stacks, T_E=T_E, sigma_req=sigma_req),
-        claim_2(weights, window=window),
+        claim_2(
+            weights,
+            window=window,
+            runs=[r for d in weights if (r := _one(rows, deadline=d, ic="nominal")) is not None],
+        ),
         claim_3(rows, r_x=r_x),
         claim_4(rows, u_bar=u_bar),
         claim_5(rows),
@@ -1125,6 +1163,8 @@ class Reproduction:
     #: Model-based references (:data:`REFERENCES`): rows, and the trajectories behind them.
     references: list[dict[str, Any]] = field(default_factory=list)
     reference_paths: dict[str, Any] = field(default_factory=dict)
+    #: :attr:`Scenario.seed` of every scenario of the reproduction (``ptirl reproduce --seed``).
+    seed: int = 0
 
     def rows(self, protocol: str | None = None) -> list[dict[str, Any]]:
         """The run table (all protocols, or one)."""
@@ -1272,6 +1312,7 @@ def _applies_fixed_policy(sc: Scenario) -> bool:
 def _deadline_task(
     deadline: float,
     quick: bool,
+    seed: int,
     protocols: Sequence[str] | None = None,
     warm: WarmStart | None = None,
     progress: Progress | None = None,
@@ -1286,7 +1327,7 @@ def _deadline_task(
     if protocols is None:
         protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
     frozen_runs = math.isclose(deadline, 2.2) and not quick
-    scenarios = {p: scenario_for(deadline, p, quick=quick) for p in protocols}
+    scenarios = {p: scenario_for(deadline, p, quick=quick, seed=seed) for p in protocols}
     n_runs = sum(
         (len(levels) if p in MULTI_IC_PROTOCOLS else 1)
         + (frozen_runs and not _applies_fixed_policy(sc))
@@ -1394,14 +1435,16 @@ def _empty_deadline_result() -> dict[str, Any]:
     }
 
 
-def _warm_start_task(deadline: float, quick: bool, progress: Progress | None = None) -> WarmStart:
+def _warm_start_task(
+    deadline: float, quick: bool, seed: int, progress: Progress | None = None
+) -> WarmStart:
     """The warm start of PT-IRL's headline scenario at ``deadline``, computed once (without
     the data bank a preparation would collect after it) and handed to every task that starts
     from it (the baselines share the one at :data:`BASELINE_DEADLINE`); reusing it gives the
     same weights as computing it again."""
     say = _emitter(progress)
     return compute_warm_start(
-        scenario_for(deadline, HEADLINE_PROTOCOL, quick=quick),
+        scenario_for(deadline, HEADLINE_PROTOCOL, quick=quick, seed=seed),
         progress=_prefixed(say, f"T_p = {deadline:g}, warm start:   "),
     )
 
@@ -1439,6 +1482,7 @@ def _row_line(row: Mapping[str, Any]) -> str:
 def _baselines_task(
     methods: Sequence[str],
     quick: bool,
+    seed: int,
     protocols: Sequence[str] | None = None,
     warm: WarmStart | None = None,
     progress: Progress | None = None,
@@ -1450,16 +1494,20 @@ def _baselines_task(
     say = _emitter(progress)
     if protocols is None:
         protocols = (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
-    designs = {d: _build(scenario_for(d, HEADLINE_PROTOCOL, quick=quick)).design for d in DEADLINES}
+    designs = {
+        d: _build(scenario_for(d, HEADLINE_PROTOCOL, quick=quick, seed=seed)).design
+        for d in DEADLINES
+    }
     results = {}
     for method in methods:
-        results[method], warm = _baseline(method, quick, protocols, designs, warm, say)
+        results[method], warm = _baseline(method, quick, seed, protocols, designs, warm, say)
     return results
 
 
 def _baseline(
     method: str,
     quick: bool,
+    seed: int,
     protocols: Sequence[str],
     designs: Mapping[float, DesignResult],
     warm: WarmStart | None,
@@ -1471,7 +1519,7 @@ def _baseline(
     preps: dict[str, tuple[str, PreparedScenario | str]] = {}
     runs: dict[str, RunResult] = {}
     for protocol in protocols:
-        sc = baseline_scenario(method, protocol, quick=quick)
+        sc = baseline_scenario(method, protocol, quick=quick, seed=seed)
         t0 = time.perf_counter()
         key = run_key(sc)
         if key in preps:  # e.g. deadline-search: the baselines have no deadline term
@@ -1522,10 +1570,12 @@ def _baseline(
     return out, warm
 
 
-def _variant_task(name: str, quick: bool, progress: Progress | None = None) -> dict[str, Any]:
+def _variant_task(
+    name: str, quick: bool, seed: int, progress: Progress | None = None
+) -> dict[str, Any]:
     """One design variant of :data:`VARIANTS` at T_p = 2.2 (PT-IRL, nominal x0)."""
     say = _emitter(progress)
-    sc = _variant_scenario(VARIANTS[name], quick=quick)
+    sc = _variant_scenario(VARIANTS[name], quick=quick, seed=seed)
     say(f"variant: {name}")
     try:
         result = run_prepared(prepare_scenario(sc, progress=_prefixed(say, f"variant {name}:   ")))
@@ -1718,6 +1768,7 @@ def reproduce(
     quick: bool = False,
     variants: bool = False,
     jobs: int | None = None,
+    seed: int = 0,
     progress: Progress | None = None,
 ) -> Reproduction:
     """Run the paper's experiment and evaluate its claims (module docstring).
@@ -1726,10 +1777,14 @@ def reproduce(
     :data:`QUICK_SIMULATION`, two initial states). ``variants``: also run the design variants
     of :data:`VARIANTS` at ``T_p = 2.2`` (a few minutes more). ``jobs``: worker processes
     (default :func:`default_jobs`; 1 runs everything in this process); the deadlines are
-    independent, so two workers halve the wall time on two free cores. ``progress``
-    receives one line per step.
+    independent, so two workers halve the wall time on two free cores. ``seed``: the
+    :attr:`Scenario.seed` of every run (data banks, probing, the searches' starts; the
+    model-based references do not depend on it), an integer >= 0. ``progress`` receives one
+    line per step.
     """
     import resource
+
+    seed = check_int("seed", seed, low=0)
 
     def children_cpu() -> float:
         ru = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -1763,12 +1818,12 @@ def reproduce(
     def after_warm_starts(warms: list[Any]) -> list[tuple[Callable[..., Any], tuple[Any, ...]]]:
         warm = dict(zip(DEADLINES, warms, strict=True))
         later: list[tuple[Callable[..., Any], tuple[Any, ...]]] = [
-            (_baselines_task, (baselines, quick, protocols, warm[BASELINE_DEADLINE])),
-            *((_deadline_task, (d, quick, group, warm[d])) for d, group in deadline_slots),
+            (_baselines_task, (baselines, quick, seed, protocols, warm[BASELINE_DEADLINE])),
+            *((_deadline_task, (d, quick, seed, group, warm[d])) for d, group in deadline_slots),
             *((_reference_task, (name, quick)) for name in REFERENCES_LONGEST_FIRST),
         ]
         if variants:
-            later += [(_variant_task, (name, quick)) for name in VARIANTS]
+            later += [(_variant_task, (name, quick, seed)) for name in VARIANTS]
         return later
 
     say(
@@ -1780,7 +1835,7 @@ def reproduce(
     )
     with _compilation_cache() as cache:
         results = _run_tasks(
-            [(_warm_start_task, (d, quick)) for d in DEADLINES],
+            [(_warm_start_task, (d, quick, seed)) for d in DEADLINES],
             jobs=jobs,
             cache=cache,
             say=say,
@@ -1857,7 +1912,7 @@ def reproduce(
 
     learned = per_deadline[2.2]["learned_references"]
     learned_refs = [learned[p] for p in protocols if p in learned]
-    base = scenario_for(2.2, HEADLINE_PROTOCOL, quick=quick)
+    base = scenario_for(2.2, HEADLINE_PROTOCOL, quick=quick, seed=seed)
     p = base.design
     claims = {
         protocol: evaluate_claims(
@@ -1901,6 +1956,7 @@ def reproduce(
         "bank_windows": base.learner.bank_windows,
         "variants_run": variants,
         "jobs": jobs,
+        "seed": seed,
     }
     timings["cpu_main_process"] = time.process_time() - cpu_start
     timings["cpu_workers"] = children_cpu() - children_start
@@ -1924,11 +1980,14 @@ def reproduce(
         timings=timings,
         references=[r["row"] for r in references] + learned_refs,
         reference_paths={r["row"]["name"]: r["path"] for r in references},
+        seed=seed,
     )
 
 
-def _variant_scenario(update: Mapping[str, Mapping[str, Any]], *, quick: bool) -> Scenario:
-    base = scenario_for(2.2, "offline-pi", quick=quick)
+def _variant_scenario(
+    update: Mapping[str, Mapping[str, Any]], *, quick: bool, seed: int = 0
+) -> Scenario:
+    base = scenario_for(2.2, "offline-pi", quick=quick, seed=seed)
     data = base.model_dump()
     for section, values in update.items():
         data[section].update(values)
@@ -2104,6 +2163,7 @@ def report_markdown(repro: Reproduction, report: Mapping[str, Any] | None = None
     add("# Reproduction of the paper's experiment (§VI)\n")
     add(
         f"Produced by `ptirl reproduce{' --quick' if repro.quick else ''}"
+        f"{f' --seed {repro.seed}' if repro.seed else ''}"
         f"{' --variants' if repro.settings.get('variants_run') else ''}`; wall time "
         f"{rep.get('wall_time_s', repro.wall_time_s):.1f} s (runs "
         f"{repro.wall_time_s:.1f} s) with {repro.settings.get('jobs', 1)} worker "
@@ -2476,11 +2536,15 @@ def _failure_notes(repro: Reproduction) -> list[str]:
     if rec is not None and len(rec.result.trajectory.t) > 1:
         tr = rec.result.trajectory
         a_norm = np.linalg.norm(tr.a, axis=1)
-        a_late = a_norm[tr.t >= 1.7]
+        late = (tr.t >= 1.7) & (tr.t <= 2.2)  # empty when the run stopped before 1.7 s
         attack = (
-            f" (max ‖a(t)‖ = {float(np.max(a_norm)):.3g} N·m, still up to "
-            f"{float(np.max(a_late[tr.t[tr.t >= 1.7] <= 2.2])):.3g} N·m in [1.7, 2.2] s; it "
-            "decays only as e^{-0.26t})"
+            f" (max ‖a(t)‖ = {float(np.max(a_norm)):.3g} N·m"
+            + (
+                f", still up to {float(np.max(a_norm[late])):.3g} N·m in [1.7, 2.2] s"
+                if late.any()
+                else ""
+            )
+            + "; it decays only as e^{-0.26t})"
         )
 
     def reached(rows: list[dict[str, Any]]) -> str:
@@ -2731,20 +2795,21 @@ def reproduction_inputs(repro: Reproduction) -> dict[str, Any]:
     return {
         "reproduce": {
             "quick": repro.quick,
+            "seed": repro.seed,
             "variants": bool(repro.settings.get("variants_run")),
             "jobs": repro.settings.get("jobs"),
             "headline_protocol": repro.headline,
         },
         "scenarios": {
-            f"{protocol}@{d:g}": scenario_for(d, protocol, quick=repro.quick).model_dump(
-                mode="json"
-            )
+            f"{protocol}@{d:g}": scenario_for(
+                d, protocol, quick=repro.quick, seed=repro.seed
+            ).model_dump(mode="json")
             for protocol in repro.protocols
             for d in DEADLINES
         }
         | {
             f"{protocol}@{method}": baseline_scenario(
-                method, protocol, quick=repro.quick
+                method, protocol, quick=repro.quick, seed=repro.seed
             ).model_dump(mode="json")
             for protocol in repro.protocols
             for method in BASELINES
