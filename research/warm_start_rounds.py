@@ -1,0 +1,73 @@
+"""Research (not shipped): the warm start's policy-iteration rounds, round by round, per seed.
+
+``ptirl reproduce --seed 1`` found every run of the paper's protocols (`warm-start`,
+`offline-pi`) leaving Ω within 0.3 s, for PT-IRL and both baselines alike, while seeds 0 and
+2-4 stay inside. All of them start from the ``"quadratic-pi"`` warm start (3 rounds of
+policy iteration with λx = 0 on banks of 600 windows in ‖x‖ ≤ 1, fitted by the
+predefined-time law). This script runs ``--rounds`` rounds at each seed, with the same
+controller, banks and fit as ``runner.pi_warm_start`` (the first 3 rounds are the shipped
+warm start's, bit for bit), and prints the weights after each round and the frozen policy's
+closed loop without attack from the multi-IC starts (12 s horizon cut to 4 s, 1 ms steps;
+model-based evaluation, for the reader).
+
+    python research/warm_start_rounds.py --seeds 0,1,2 [--rounds 6]
+"""
+
+import argparse
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+
+from ptirl.experiments import protocol, runner
+from ptirl.experiments.references import evaluate_policy
+from ptirl.experiments.reproduce import initial_states, scenario_for
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--seeds", default="0,1,2")
+ap.add_argument("--rounds", type=int, default=6, help="policy-iteration rounds (shipped: 3)")
+args = ap.parse_args()
+
+for seed in (int(s) for s in args.seeds.split(",")):
+    sc = scenario_for(2.2, "warm-start", seed=seed)
+    built = runner._build(sc)
+    plant, lrn = built.plant, sc.learner
+    bank_ctrl = dataclasses.replace(runner._controller(sc, built), off_policy=lrn.off_policy)
+    warm_ctrl = dataclasses.replace(
+        bank_ctrl,
+        game=runner.build_game(sc, plant, 0.0),
+        critic=runner.warm_start_critic(built.design),
+    )
+    _, _, history = protocol.policy_iteration(
+        plant,
+        warm_ctrl,
+        jnp.asarray(built.weights),
+        rounds=args.rounds,
+        k=sc.design.stack_size,
+        n_windows=lrn.bank_windows,
+        radius=lrn.warm_start_radius,
+        rng=np.random.default_rng(sc.seed),
+    )
+    print(f"seed {seed}", flush=True)
+    zero = protocol._zero
+    for i, w in enumerate(history, start=1):
+        norms = []
+        for _, x0 in initial_states(sc.simulation.x0):
+            run = evaluate_policy(
+                plant,
+                built.basis,
+                built.game,
+                x0[None],
+                np.asarray(w),
+                attack=zero(plant.n_input),
+                disturbance=zero(plant.n_disturbance),
+                horizon=4.0,
+                dt=1e-3,
+            )
+            n = np.linalg.norm(run.x, axis=1)
+            norms.append(f"{np.max(n):.2f}/{n[round(2.2 / 1e-3)]:.3f}")
+        print(
+            f"  round {i}: W = {np.array2string(np.asarray(w), precision=2, max_line_width=200)}"
+            f"; max‖x‖/‖x(2.2)‖ from ‖x0‖ = 0.55 … 2.40 without attack: {', '.join(norms)}",
+            flush=True,
+        )
