@@ -675,6 +675,11 @@ def test_a_quick_run_at_another_seed_changes_the_data_and_nothing_else(
     for name, r in refs0.items():
         assert refs1[name]["state_norm_at_2.2"] == r["state_norm_at_2.2"], name
     assert report1["all_runs_respect_u_bound"]
+    # the rows measured separately at seed 0 are not shown next to another seed's runs
+    from ptirl.experiments.reproduce import SEPARATE_SOURCE
+
+    assert any(v["source"] == SEPARATE_SOURCE for v in report0["variants"])
+    assert all(v["source"] != SEPARATE_SOURCE for v in report1["variants"])
 
 
 def test_a_baseline_whose_protocol_stops_is_reported_not_fatal(

@@ -275,7 +275,8 @@ PAPER_DESIGN: dict[float, dict[str, Any]] = {
 DESIGN_RTOL = 1e-6
 
 # What the research helper measured with frozen-policy experiments outside this command
-# (issue notes); shown in the variants table, clearly labelled.
+# (issue notes), at seed 0; shown in the variants table of a seed-0 reproduction, clearly
+# labelled.
 SEPARATE_VARIANTS: tuple[dict[str, Any], ...] = (
     {
         "name": "warm start only, policy frozen (λx = 0 PI)",
@@ -1907,7 +1908,8 @@ def reproduce(
             )
     variant_rows += variant_results
     variant_rows += [
-        dict(v, source=SEPARATE_SOURCE, status="ok", reason=None) for v in SEPARATE_VARIANTS
+        dict(v, source=SEPARATE_SOURCE, status="ok", reason=None)
+        for v in (SEPARATE_VARIANTS if seed == 0 else ())  # they were measured at seed 0
     ]
 
     learned = per_deadline[2.2]["learned_references"]
