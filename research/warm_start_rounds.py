@@ -10,7 +10,9 @@ warm start's, bit for bit), and prints the weights after each round and the froz
 closed loop without attack from the multi-IC starts (12 s horizon cut to 4 s, 1 ms steps;
 model-based evaluation, for the reader).
 
-    python research/warm_start_rounds.py --seeds 0,1,2 [--rounds 6]
+    python research/warm_start_rounds.py --seeds 0,1,2 [--rounds 6] [--radius R]
+
+``--radius`` changes the ball the banks start in (``learner.warm_start_radius``, 1 shipped).
 """
 
 import argparse
@@ -26,6 +28,7 @@ from ptirl.experiments.reproduce import initial_states, scenario_for
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0,1,2")
 ap.add_argument("--rounds", type=int, default=6, help="policy-iteration rounds (shipped: 3)")
+ap.add_argument("--radius", type=float, default=None, help="learner.warm_start_radius")
 args = ap.parse_args()
 
 for seed in (int(s) for s in args.seeds.split(",")):
@@ -45,7 +48,7 @@ for seed in (int(s) for s in args.seeds.split(",")):
         rounds=args.rounds,
         k=sc.design.stack_size,
         n_windows=lrn.bank_windows,
-        radius=lrn.warm_start_radius,
+        radius=lrn.warm_start_radius if args.radius is None else args.radius,
         rng=np.random.default_rng(sc.seed),
     )
     print(f"seed {seed}", flush=True)
