@@ -17,7 +17,6 @@ the paper's attack and disturbance) runs as in ``ptirl reproduce``.
 """
 
 import argparse
-import dataclasses
 import time
 
 import jax
@@ -43,9 +42,7 @@ LOG: list[str] = []
 def guarded_warm_start(sc, plant, bank_ctrl, res, w, bank):
     """``runner.pi_warm_start`` with each round checked before the next one is recorded."""
     lrn = sc.learner
-    warm_ctrl = dataclasses.replace(
-        bank_ctrl, game=runner.build_game(sc, plant, 0.0), critic=runner.warm_start_critic(res)
-    )
+    warm_ctrl = runner.warm_start_controller(sc, plant, bank_ctrl, res)
     radius = lrn.warm_start_radius
     x0s = protocol.sample_ball(
         args.starts, plant.n_state, radius, np.random.default_rng([sc.seed, 7])

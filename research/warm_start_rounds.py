@@ -36,11 +36,7 @@ for seed in (int(s) for s in args.seeds.split(",")):
     built = runner._build(sc)
     plant, lrn = built.plant, sc.learner
     bank_ctrl = dataclasses.replace(runner._controller(sc, built), off_policy=lrn.off_policy)
-    warm_ctrl = dataclasses.replace(
-        bank_ctrl,
-        game=runner.build_game(sc, plant, 0.0),
-        critic=runner.warm_start_critic(built.design),
-    )
+    warm_ctrl = runner.warm_start_controller(sc, plant, bank_ctrl, built.design)
     _, _, history = protocol.policy_iteration(
         plant,
         warm_ctrl,

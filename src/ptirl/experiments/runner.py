@@ -190,6 +190,16 @@ def warm_start_critic(res: DesignResult) -> CriticLaw:
     return PredefinedTimeCritic.from_design(res)
 
 
+def warm_start_controller(
+    sc: Scenario, plant: ControlAffinePlant, bank_ctrl: IRLController, res: DesignResult
+) -> IRLController:
+    """The controller of the warm start's policy-iteration rounds (:func:`pi_warm_start`):
+    ``bank_ctrl`` on the game with λx = 0, fitted by :func:`warm_start_critic`."""
+    # An admissible start from data alone: policy iteration on the game without the
+    # predefined-time penalty (λx = 0), whose value a quadratic basis represents well.
+    return replace(bank_ctrl, game=build_game(sc, plant, 0.0), critic=warm_start_critic(res))
+
+
 def pi_warm_start(
     sc: Scenario,
     plant: ControlAffinePlant,
@@ -202,9 +212,7 @@ def pi_warm_start(
     :func:`warm_start_critic`; returns the weights and the plant time its banks took
     (``bank["rng"]`` advances)."""
     lrn = sc.learner
-    # An admissible start from data alone: policy iteration on the game without the
-    # predefined-time penalty (λx = 0), whose value a quadratic basis represents well.
-    warm_ctrl = replace(bank_ctrl, game=build_game(sc, plant, 0.0), critic=warm_start_critic(res))
+    warm_ctrl = warm_start_controller(sc, plant, bank_ctrl, res)
     w, _, _ = policy_iteration(
         plant, warm_ctrl, w, rounds=lrn.warm_start_rounds, radius=lrn.warm_start_radius, **bank
     )
