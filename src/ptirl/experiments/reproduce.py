@@ -381,10 +381,20 @@ QUICK_SIMULATION = {"horizon": 10.0, "dt": 2e-3}
 #: name -> (scenario updates by section, what changes).
 VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     "paper literal (W0 = 0, no warm start, no PI)": {
-        "learner": {"warm_start": "none", "policy_iterations": 0}
+        "learner": {"warm_start": "none", "policy_iterations": 0, "initial_weights": "zero"}
     },
     "paper literal, online recording while t <= T_E": {
-        "learner": {"data": "online", "warm_start": "none", "policy_iterations": 0}
+        "learner": {
+            "data": "online",
+            "warm_start": "none",
+            "policy_iterations": 0,
+            "initial_weights": "zero",
+        }
+    },
+    # the warm start's policy iteration from W = 0 (the uncontrolled arm), the default
+    # before the damping start: its first round depends on the seed (docs/results.md)
+    "warm-start, policy iteration from W0 = 0": {
+        "learner": {"policy_iterations": 0, "initial_weights": "zero"}
     },
     "offline-pi, 6 PI rounds": {"learner": {"policy_iterations": 6}},
     "offline-pi, no probing": {"learner": {"probe_amplitude": 0.0}},
@@ -1243,6 +1253,15 @@ def _frozen(prep: PreparedScenario) -> PreparedScenario:
     return dataclasses.replace(prep, controller=dataclasses.replace(prep.controller, critic=None))
 
 
+def _w0_text(initial_weights: Any) -> str:
+    """``learner.initial_weights`` in a variant row: ``W0 = 0``, ``damping W0`` or a list."""
+    if initial_weights == "zero":
+        return "W0 = 0"
+    if initial_weights == "damping":
+        return "damping W0"
+    return "W0 given"
+
+
 def _variant_row(
     name: str, sc: Scenario, result: RunResult | None, source: str, reason: str | None = None
 ) -> dict[str, Any]:
@@ -1263,11 +1282,12 @@ def _variant_row(
         "data": data,
         "pi_rounds": lrn.policy_iterations if lrn.data == "bank" else 0,
         "warm_start": (
-            "none (W0 = 0)"
+            f"none ({_w0_text(lrn.initial_weights)})"
             if lrn.warm_start == "none" or lrn.data != "bank"
             else f"koopman ({lrn.koopman_trajectories} trajectories of {lrn.koopman_horizon:g} s)"
             if lrn.warm_start == "koopman"
-            else f"{lrn.warm_start} ({lrn.warm_start_rounds} rounds)"
+            else f"{lrn.warm_start} ({lrn.warm_start_rounds} rounds from "
+            f"{_w0_text(lrn.initial_weights)})"
         ),
         "probing": f"{lrn.probe_amplitude:g}",
         "status": "failed" if result is None else result.status,

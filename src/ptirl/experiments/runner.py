@@ -60,6 +60,7 @@ from ptirl.learner import (
     IRLController,
     PredefinedTimeCritic,
     ReplayStack,
+    damping_weights,
     informativity,
 )
 from ptirl.learner.critic import CriticLaw
@@ -183,10 +184,11 @@ def run_key(sc: Scenario) -> str:
 def warm_start_critic(res: DesignResult) -> CriticLaw:
     """The law that fits the warm start's policy-iteration rounds: the predefined-time law of
     the design, whatever the scenario's online law, so that every method of a comparison
-    starts from the same weights. The fit runs to convergence. On the first bank, recorded
-    under W = 0 (the uncontrolled plant), the gradient law's least-squares fixed point is an
-    indefinite quadratic form (on the paper's manipulator its loop leaves Ω at t = 0.26 s);
-    the two-power law's rounds give the admissible warm start the shipped runs start from."""
+    starts from the same weights. The fit runs to convergence. On a first bank recorded
+    under W = 0 (the uncontrolled plant, the default before the damping start), the gradient
+    law's least-squares fixed point is an indefinite quadratic form (on the paper's
+    manipulator its loop leaves Ω at t = 0.26 s), and the two-power law's first round
+    depends on the seed; the paper scenarios start from ``initial_weights = "damping"``."""
     return PredefinedTimeCritic.from_design(res)
 
 
@@ -463,6 +465,24 @@ class _Built:
     weights: np.ndarray
 
 
+def initial_weights(sc: Scenario, plant: ControlAffinePlant, basis: Basis) -> np.ndarray:
+    """``learner.initial_weights`` of ``sc`` on ``basis``: zeros, the damping start
+    (:func:`ptirl.learner.damping_weights` from ``g(0)``, fitted in the warm start's ball) or
+    the list given; :class:`ScenarioError` when a list has the wrong length."""
+    spec = sc.learner.initial_weights
+    if spec == "zero":
+        return np.zeros(basis.size)
+    if spec == "damping":
+        g0 = plant.input_map(jnp.zeros(plant.n_state))
+        return damping_weights(basis, g0, radius=sc.learner.warm_start_radius)
+    w0 = np.asarray(spec, dtype=float)
+    if w0.shape != (basis.size,):
+        raise ScenarioError(
+            f"learner.initial_weights has {w0.size} entries; the basis has {basis.size}"
+        )
+    return w0
+
+
 def _build(sc: Scenario) -> _Built:
     """Build every object of ``sc`` (no data, no simulation) or raise one
     :class:`ScenarioError` listing every problem found."""
@@ -498,14 +518,10 @@ def _build(sc: Scenario) -> _Built:
     )
     w0 = None
     if basis is not None:
-        if sc.learner.initial_weights == "zero":
-            w0 = np.zeros(basis.size)
-        else:
-            w0 = np.asarray(sc.learner.initial_weights, dtype=float)
-            if w0.shape != (basis.size,):
-                problems.append(
-                    f"learner.initial_weights has {w0.size} entries; the basis has {basis.size}"
-                )
+        try:
+            w0 = initial_weights(sc, plant, basis)
+        except ScenarioError as exc:
+            problems.append(str(exc))
     if problems or basis is None or res is None or game is None or w0 is None:
         raise ScenarioError("; ".join(problems) or "the scenario could not be built")
     return _Built(plant, basis, res, game, attack, disturbance, w0)

@@ -311,8 +311,12 @@ class LearnerSpec(BaseModel):
     )
     online_term: bool = Field(True, description="include the current window in the critic loss")
     learn_from: Annotated[float, Field(ge=0)] = Field(0.0, description="critic start time [s]")
-    initial_weights: Literal["zero"] | list[float] = Field(
-        "zero", description='initial critic weights: "zero" or a list of N numbers'
+    initial_weights: Literal["zero", "damping"] | list[float] = Field(
+        "zero",
+        description='initial critic weights: "zero", "damping" (the weights of ‖Πx‖², Π the '
+        "projector onto the range of g(0): on a mechanical plant, damping injection through "
+        "the known input map, ptirl.learner.damping_weights; the paper scenarios' start) or "
+        "a list of N numbers",
     )
 
 
@@ -423,6 +427,9 @@ def _paper(deadline: float) -> Scenario:
         description=f"The paper's two-link manipulator under FDI attack and disturbance (§VI), "
         f"T_p = {deadline:g} s",
         design=DesignParameters(deadline=deadline),
+        # an admissible first policy whose value the first policy-iteration round can
+        # measure (W = 0 leaves the lightly damped arm ringing; docs/results.md)
+        learner=LearnerSpec(initial_weights="damping"),
     )
 
 

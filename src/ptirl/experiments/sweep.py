@@ -509,18 +509,6 @@ class DataBank:
         return DataInputs(self.weights0, self.omega, self.target0, self.target1, self.filled)
 
 
-def _initial_weights(sc: Scenario, n_basis: int) -> np.ndarray:
-    w0 = sc.learner.initial_weights
-    if w0 == "zero":
-        return np.zeros(n_basis)
-    arr = np.asarray(w0, dtype=float)
-    if arr.shape != (n_basis,):
-        raise R.ScenarioError(
-            f"learner.initial_weights has {arr.size} entries; the basis has {n_basis}"
-        )
-    return arr
-
-
 #: Data banks already measured in this process, by (scenario, deadline, shared): the
 #: protocol is deterministic, so a second sweep of the same scenario reuses them.
 _BANKS: dict[tuple[str, float, bool], DataBank] = {}
@@ -556,7 +544,7 @@ def _measure_bank(
     lam = res.lambda_x if sc.game.lambda_x == "design" else float(sc.game.lambda_x)
     critic = R.build_critic(sc, res)
     controller = _controller(sc, plant, basis, lam, critic)
-    w0 = _initial_weights(sc, basis.size)
+    w0 = R.initial_weights(sc, plant, basis)
     k = params.stack_size
     if lrn.data != "bank":
         empty = ReplayStack.empty(k, basis.size)

@@ -8,6 +8,7 @@ disturbance map ``k``, the cost and the basis. It never imports :mod:`ptirl.plan
 
 from ptirl.learner.controller import ControllerOutput, ControllerState, IRLController
 from ptirl.learner.critic import FixedTimeCritic, GradientCritic, PredefinedTimeCritic, prox_step
+from ptirl.learner.initial import damping_weights
 from ptirl.learner.replay import ReplayStack, informativity, normalize, select_informative
 from ptirl.learner.window import WindowState, window_init, window_push
 
@@ -20,6 +21,7 @@ __all__ = [
     "PredefinedTimeCritic",
     "ReplayStack",
     "WindowState",
+    "damping_weights",
     "informativity",
     "normalize",
     "prox_step",
