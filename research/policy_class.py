@@ -30,6 +30,13 @@ ap.add_argument("--horizon", type=float, default=2.2)
 ap.add_argument("--maxiter", type=int, default=200)
 ap.add_argument("--check-horizon", type=float, default=12.0)
 ap.add_argument(
+    "--ball",
+    type=float,
+    default=None,
+    help="also charge 1e3·mean(max(0, ‖x‖ − BALL)²) over the run, so that the weights found "
+    "keep the state inside the ball ‖x‖ ≤ BALL (e.g. Ω's radius 2)",
+)
+ap.add_argument(
     "--extra",
     choices=["none", "sliding", "power"],
     default="none",
@@ -87,6 +94,13 @@ def closed_loop(w, horizon):
 
 def loss(w):
     xs, us = closed_loop(w, args.horizon)
+    if args.ball is None:
+        return objective(xs, us)
+    excess = jnp.maximum(0.0, jnp.linalg.norm(xs, axis=1) - args.ball)
+    return objective(xs, us) + 1e3 * jnp.mean(excess**2)
+
+
+def objective(xs, us):
     if args.objective == "terminal":
         return jnp.log(jnp.sum(xs[-1] ** 2) + 1e-12)
     if args.objective == "tail":  # stay small from 2.0 s to the horizon

@@ -13,7 +13,10 @@ learner sees their states, never f. Then the protocol's claim run (nominal x0, T
 the paper's attack and disturbance) runs as in ``ptirl reproduce``.
 
     python research/warm_start_guard.py --seeds 0,1,8 [--protocol warm-start|offline-pi]
-        [--starts 16] [--horizon 4] [--excursion 2] [--shrink 0.5]
+        [--starts 16] [--horizon 4] [--excursion 2] [--shrink 0.5] [--w0 zero]
+
+The results in docs/results.md were measured from W = 0 (``--w0 zero``), the paper
+scenarios' start before the damping start.
 """
 
 import argparse
@@ -25,6 +28,7 @@ import numpy as np
 
 from ptirl.experiments import protocol, runner
 from ptirl.experiments.reproduce import scenario_for
+from ptirl.experiments.scenario import Scenario
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0,1,8")
@@ -35,7 +39,26 @@ ap.add_argument(
     "--excursion", type=float, default=2.0, help="max ‖x‖ allowed, in units of the banks' radius"
 )
 ap.add_argument("--shrink", type=float, default=0.5, help="‖x(H)‖ allowed, in units of ‖x0‖")
+ap.add_argument(
+    "--w0",
+    choices=["zero", "damping"],
+    default=None,
+    help='learner.initial_weights (default: the scenario\'s, "damping"; "zero" is W = 0, '
+    "the paper scenarios' start before the damping start, with which docs/results.md "
+    "measured this script's first results)",
+)
 args = ap.parse_args()
+
+
+def with_w0(sc: Scenario) -> Scenario:
+    """``sc`` with ``learner.initial_weights = --w0`` (unchanged without the option)."""
+    if args.w0 is None:
+        return sc
+    data = sc.model_dump()
+    data["learner"]["initial_weights"] = args.w0
+    return Scenario.model_validate(data)
+
+
 LOG: list[str] = []
 
 
@@ -84,7 +107,7 @@ runner.pi_warm_start = guarded_warm_start
 for seed in (int(s) for s in args.seeds.split(",")):
     LOG.clear()
     t0 = time.perf_counter()
-    res = runner.run_scenario(scenario_for(2.2, args.protocol, seed=seed))
+    res = runner.run_scenario(with_w0(scenario_for(2.2, args.protocol, seed=seed)))
     m = res.metrics
     norm = m.get("state_norm_at_deadline")
     print(

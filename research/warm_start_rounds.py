@@ -10,9 +10,13 @@ warm start's, bit for bit), and prints the weights after each round and the froz
 closed loop without attack from the multi-IC starts (12 s horizon cut to 4 s, 1 ms steps;
 model-based evaluation, for the reader).
 
-    python research/warm_start_rounds.py --seeds 0,1,2 [--rounds 6] [--radius R]
+    python research/warm_start_rounds.py --seeds 0,1,2 [--rounds 6] [--radius R] [--w0 zero]
+        [--damping-scale C]
 
 ``--radius`` changes the ball the banks start in (``learner.warm_start_radius``, 1 shipped).
+``--w0 zero`` starts the rounds from W = 0, the start of the results above; the default is
+the scenario's damping start (``learner.initial_weights = "damping"``), with which the
+rounds settle at seeds 0, 1 and 8 alike (docs/results.md, "The warm start's first policy").
 """
 
 import argparse
@@ -24,15 +28,40 @@ import numpy as np
 from ptirl.experiments import protocol, runner
 from ptirl.experiments.references import evaluate_policy
 from ptirl.experiments.reproduce import initial_states, scenario_for
+from ptirl.experiments.scenario import Scenario
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0,1,2")
 ap.add_argument("--rounds", type=int, default=6, help="policy-iteration rounds (shipped: 3)")
 ap.add_argument("--radius", type=float, default=None, help="learner.warm_start_radius")
+ap.add_argument(
+    "--w0",
+    choices=["zero", "damping"],
+    default=None,
+    help='learner.initial_weights (default: the scenario\'s, "damping"; "zero" is W = 0, '
+    "the paper scenarios' start before the damping start, with which docs/results.md "
+    "measured this script's first results)",
+)
+ap.add_argument(
+    "--damping-scale",
+    type=float,
+    default=1.0,
+    help="multiply the damping start by this (the scenario's is 1; --w0 zero ignores it)",
+)
 args = ap.parse_args()
 
+
+def with_w0(sc: Scenario) -> Scenario:
+    """``sc`` with ``learner.initial_weights = --w0`` (unchanged without the option)."""
+    if args.w0 is None:
+        return sc
+    data = sc.model_dump()
+    data["learner"]["initial_weights"] = args.w0
+    return Scenario.model_validate(data)
+
+
 for seed in (int(s) for s in args.seeds.split(",")):
-    sc = scenario_for(2.2, "warm-start", seed=seed)
+    sc = with_w0(scenario_for(2.2, "warm-start", seed=seed))
     built = runner._build(sc)
     plant, lrn = built.plant, sc.learner
     bank_ctrl = dataclasses.replace(runner._controller(sc, built), off_policy=lrn.off_policy)
@@ -40,7 +69,8 @@ for seed in (int(s) for s in args.seeds.split(",")):
     _, _, history = protocol.policy_iteration(
         plant,
         warm_ctrl,
-        jnp.asarray(built.weights),
+        jnp.asarray(built.weights)
+        * (args.damping_scale if lrn.initial_weights == "damping" else 1.0),
         rounds=args.rounds,
         k=sc.design.stack_size,
         n_windows=lrn.bank_windows,

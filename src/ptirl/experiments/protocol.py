@@ -106,10 +106,11 @@ def collect_bank(
     return program(jnp.asarray(x0s, dtype=jnp.float64), state0)
 
 
-#: Implicit steps a critic fit may take. The slowest fit of the paper's protocols, the first
-#: warm-start round (its bank recorded under W = 0) at T_p = 10 s (α_c = 2.9e3), converges
-#: in 6591 steps; 2000, the earlier limit, stopped it before it converged, and the warm
-#: starts of the two deadlines differed by 0.17 in the weights (2 % of the largest).
+#: Implicit steps a critic fit may take. The slowest fit measured on the paper's protocols,
+#: the first warm-start round from W0 = 0 (its bank recorded under W = 0, the start before
+#: the damping start) at T_p = 10 s (α_c = 2.9e3), converges in 6591 steps; 2000, the
+#: earlier limit, stopped it before it converged, and the warm starts of the two deadlines
+#: differed by 0.17 in the weights (2 % of the largest).
 FIT_MAX_STEPS = 20000
 
 
