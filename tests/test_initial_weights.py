@@ -113,6 +113,10 @@ def test_the_scenario_option() -> None:
         damping_weights(built.basis, B, radius=sc.learner.warm_start_radius),
         atol=0,
     )
+    d["plant"]["params"]["B"] = [[0.0], [0.0]]  # g(0) = 0: nothing to damp
+    with pytest.raises(runner.ScenarioError, match='"damping": input_map_at_origin must be'):
+        runner._build(Scenario.model_validate(d))
+    d = linear_scenario_dict()
     d["learner"]["initial_weights"] = "dampin"
     with pytest.raises(ValueError, match="initial_weights"):
         Scenario.model_validate(d)

@@ -468,13 +468,17 @@ class _Built:
 def initial_weights(sc: Scenario, plant: ControlAffinePlant, basis: Basis) -> np.ndarray:
     """``learner.initial_weights`` of ``sc`` on ``basis``: zeros, the damping start
     (:func:`ptirl.learner.damping_weights` from ``g(0)``, fitted in the warm start's ball) or
-    the list given; :class:`ScenarioError` when a list has the wrong length."""
+    the list given; :class:`ScenarioError` when a list has the wrong length or the damping
+    start cannot be formed (``g(0) = 0``)."""
     spec = sc.learner.initial_weights
     if spec == "zero":
         return np.zeros(basis.size)
     if spec == "damping":
         g0 = plant.input_map(jnp.zeros(plant.n_state))
-        return damping_weights(basis, g0, radius=sc.learner.warm_start_radius)
+        try:
+            return damping_weights(basis, g0, radius=sc.learner.warm_start_radius)
+        except ValueError as exc:  # e.g. g(0) = 0: no input direction to damp
+            raise ScenarioError(f'learner.initial_weights = "damping": {exc}') from exc
     w0 = np.asarray(spec, dtype=float)
     if w0.shape != (basis.size,):
         raise ScenarioError(
