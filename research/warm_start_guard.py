@@ -28,7 +28,7 @@ import numpy as np
 
 from ptirl.experiments import protocol, runner
 from ptirl.experiments.reproduce import scenario_for
-from ptirl.experiments.scenario import Scenario
+from ptirl.experiments.scenario import updated
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0,1,8")
@@ -48,15 +48,7 @@ ap.add_argument(
     "measured this script's first results)",
 )
 args = ap.parse_args()
-
-
-def with_w0(sc: Scenario) -> Scenario:
-    """``sc`` with ``learner.initial_weights = --w0`` (unchanged without the option)."""
-    if args.w0 is None:
-        return sc
-    data = sc.model_dump()
-    data["learner"]["initial_weights"] = args.w0
-    return Scenario.model_validate(data)
+W0 = {} if args.w0 is None else {"learner": {"initial_weights": args.w0}}
 
 
 LOG: list[str] = []
@@ -107,7 +99,7 @@ runner.pi_warm_start = guarded_warm_start
 for seed in (int(s) for s in args.seeds.split(",")):
     LOG.clear()
     t0 = time.perf_counter()
-    res = runner.run_scenario(with_w0(scenario_for(2.2, args.protocol, seed=seed)))
+    res = runner.run_scenario(updated(scenario_for(2.2, args.protocol, seed=seed), W0))
     m = res.metrics
     norm = m.get("state_norm_at_deadline")
     print(

@@ -28,7 +28,7 @@ import numpy as np
 from ptirl.experiments import protocol, runner
 from ptirl.experiments.references import evaluate_policy
 from ptirl.experiments.reproduce import initial_states, scenario_for
-from ptirl.experiments.scenario import Scenario
+from ptirl.experiments.scenario import updated
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0,1,2")
@@ -49,19 +49,11 @@ ap.add_argument(
     help="multiply the damping start by this (the scenario's is 1; --w0 zero ignores it)",
 )
 args = ap.parse_args()
-
-
-def with_w0(sc: Scenario) -> Scenario:
-    """``sc`` with ``learner.initial_weights = --w0`` (unchanged without the option)."""
-    if args.w0 is None:
-        return sc
-    data = sc.model_dump()
-    data["learner"]["initial_weights"] = args.w0
-    return Scenario.model_validate(data)
+W0 = {} if args.w0 is None else {"learner": {"initial_weights": args.w0}}
 
 
 for seed in (int(s) for s in args.seeds.split(",")):
-    sc = with_w0(scenario_for(2.2, "warm-start", seed=seed))
+    sc = updated(scenario_for(2.2, "warm-start", seed=seed), W0)
     built = runner._build(sc)
     plant, lrn = built.plant, sc.learner
     bank_ctrl = dataclasses.replace(runner._controller(sc, built), off_policy=lrn.off_policy)

@@ -12,7 +12,7 @@ from ptirl.basis import PolynomialBasis, RBFBasis
 from ptirl.experiments import protocol, runner
 from ptirl.experiments.references import evaluate_policy
 from ptirl.experiments.reproduce import scenario_for
-from ptirl.experiments.scenario import BUILTIN, Scenario
+from ptirl.experiments.scenario import BUILTIN, Scenario, updated
 from ptirl.game import saddle_policies
 from ptirl.learner import damping_weights
 from tests_support import linear_scenario_dict
@@ -127,10 +127,10 @@ def test_the_scenario_option() -> None:
 
 def _warm_start_policy_run(seed: int, initial_weights: str) -> np.ndarray:
     """‖x(t)‖ of the warm start's frozen policy from the nominal x0, 4 s, no attack."""
-    sc = scenario_for(2.2, "warm-start", seed=seed)
-    data = sc.model_dump()
-    data["learner"]["initial_weights"] = initial_weights
-    sc = Scenario.model_validate(data)
+    sc = updated(
+        scenario_for(2.2, "warm-start", seed=seed),
+        {"learner": {"initial_weights": initial_weights}},
+    )
     ws = runner.compute_warm_start(sc)
     built = runner._build(sc)
     plant = built.plant

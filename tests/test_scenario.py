@@ -101,3 +101,19 @@ def test_norm_powers_append_smoothed_norms_to_the_basis() -> None:
     data["basis"]["norm_powers"] = [1.5, 1.5]
     with pytest.raises(ScenarioError, match=r"basis.norm_powers = \[1.5, 1.5\]"):
         build_basis(Scenario.model_validate(data), 4)
+
+
+def test_updated_merges_sections_and_replaces_top_level_fields() -> None:
+    from pydantic import ValidationError
+
+    from ptirl.experiments.scenario import updated
+
+    base = BUILTIN["paper-tp2.2"]
+    sc = updated(base, {"learner": {"initial_weights": "zero"}, "name": "other", "seed": 3})
+    assert sc.learner.initial_weights == "zero"
+    assert (sc.name, sc.seed) == ("other", 3)
+    # the rest of the section, and the original, are untouched
+    assert sc.learner.bank_windows == base.learner.bank_windows
+    assert base.learner.initial_weights == "damping"
+    with pytest.raises(ValidationError):
+        updated(base, {"learner": {"initial_weights": "dampin"}})

@@ -99,7 +99,7 @@ from ptirl.experiments.runner import (
     run_key,
     run_prepared,
 )
-from ptirl.experiments.scenario import BUILTIN, Scenario
+from ptirl.experiments.scenario import BUILTIN, Scenario, updated
 
 if TYPE_CHECKING:
     from ptirl.results import ManifestStart
@@ -471,11 +471,8 @@ def baseline_scenario(
     :data:`BASELINE_DEADLINE` scenario with the baseline's law, gain and cost."""
     if method not in BASELINES:
         raise ValueError(f"method = {method!r}; the baselines are {', '.join(BASELINES)}")
-    data = scenario_for(BASELINE_DEADLINE, protocol, quick=quick, seed=seed).model_dump()
-    for section, values in BASELINES[method].items():
-        data[section].update(values)
-    data["name"] = f"{data['name']}-{method}"
-    return Scenario.model_validate(data)
+    sc = scenario_for(BASELINE_DEADLINE, protocol, quick=quick, seed=seed)
+    return updated(sc, {**BASELINES[method], "name": f"{sc.name}-{method}"})
 
 
 def initial_states(
@@ -2010,13 +2007,10 @@ def _variant_scenario(
     update: Mapping[str, Mapping[str, Any]], *, quick: bool, seed: int = 0
 ) -> Scenario:
     base = scenario_for(2.2, "offline-pi", quick=quick, seed=seed)
-    data = base.model_dump()
-    for section, values in update.items():
-        data[section].update(values)
-    if quick and data["learner"]["policy_search_iterations"] > 0:
-        data["learner"]["policy_search_iterations"] = QUICK_SEARCH_ITERATIONS
-    data["name"] = f"{base.name}-variant"
-    return Scenario.model_validate(data)
+    sc = updated(base, {**update, "name": f"{base.name}-variant"})
+    if quick and sc.learner.policy_search_iterations > 0:
+        sc = updated(sc, {"learner": {"policy_search_iterations": QUICK_SEARCH_ITERATIONS}})
+    return sc
 
 
 # --------------------------------------------------------------------------- writing

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -490,6 +491,19 @@ def format_validation_error(exc: ValidationError) -> str:
         shown = "" if isinstance(value, dict) else f" = {_shown(value)}"
         parts.append(f"{'.'.join(str(p) for p in loc)}{shown}: {text}")
     return "; ".join(parts)
+
+
+def updated(scenario: Scenario, updates: Mapping[str, Any]) -> Scenario:
+    """A validated copy of ``scenario`` with ``updates``: a mapping value updates that
+    section's fields (``{"learner": {"initial_weights": "zero"}}``), any other value replaces
+    a top-level field (``{"name": ...}``). Bad values raise ``ValidationError``."""
+    data = scenario.model_dump()
+    for key, value in updates.items():
+        if isinstance(value, Mapping):
+            data[key].update(value)
+        else:
+            data[key] = value
+    return Scenario.model_validate(data)
 
 
 def load_scenario(source: str | Path) -> Scenario:
