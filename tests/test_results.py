@@ -371,3 +371,84 @@ def test_interrupt_while_writing_removes_the_temporary_directory(tmp_path: Path)
     with pytest.raises(KeyboardInterrupt):
         write_results(tmp_path / "out", force=False, writer=writer, manifest=start)
     assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- --force never loses a file
+
+
+def _users_directory(tmp_path: Path) -> Path:
+    d = tmp_path / "d"
+    d.mkdir()
+    (d / "thesis.tex").write_text("x\n")
+    return d
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["design", "--deadline", "2.2"],
+        ["reproduce", "--quick"],
+        ["warmstart", "paper-tp2.2"],
+        ["run", "paper-tp2.2"],
+        ["sweep", "paper-tp2.2"],
+    ],
+    ids=lambda a: a[0],
+)
+def test_force_never_replaces_a_directory_ptirl_did_not_write(
+    argv: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    d = _users_directory(tmp_path)
+    assert main([*argv, "--out", str(d), "--force"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "not a ptirl results directory" in err[0]
+    assert "Traceback" not in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]
+    assert [p.name for p in d.iterdir()] == ["thesis.tex"]
+    assert (d / "thesis.tex").read_text() == "x\n"
+
+
+def test_force_never_replaces_a_results_directory_holding_other_files(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "design"
+    assert main(["design", "--deadline", "3", "--out", str(out)]) == 0
+    (out / "notes.txt").write_text("mine\n")
+    capsys.readouterr()
+    assert main(["design", "--deadline", "10", "--out", str(out), "--force"]) == 2
+    err = capsys.readouterr().err
+    assert "notes.txt" in err
+    assert "does not list" in err
+    assert (out / "notes.txt").read_text() == "mine\n"
+    assert json.loads((out / "design.json").read_text())["T_p"] == 3.0
+
+
+def test_a_file_at_out_is_refused_with_the_real_reason_first(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = tmp_path / "afile"
+    f.write_text("keep\n")
+    for extra in ([], ["--force"]):
+        assert main(["design", "--deadline", "2.2", "--out", str(f), *extra]) == 2
+        err = capsys.readouterr().err
+        assert "is not a directory" in err
+        assert "pass --force" not in err
+    assert f.read_text() == "keep\n"
+
+
+def test_check_replaceable_accepts_only_what_it_may_replace(tmp_path: Path) -> None:
+    results.check_replaceable(tmp_path / "new", force=False)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    results.check_replaceable(empty, force=True)
+    with pytest.raises(ValueError, match="pass --force"):
+        results.check_replaceable(empty, force=False)
+    link = tmp_path / "link"
+    link.symlink_to(empty)
+    with pytest.raises(ValueError, match="symbolic link"):
+        results.check_replaceable(link, force=True)
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "manifest.json").write_text("not json")
+    with pytest.raises(ValueError, match="not a ptirl results directory"):
+        results.check_replaceable(bad, force=True)

@@ -3,7 +3,9 @@
 A results directory is filled in a temporary sibling (``.NAME.xxxx``) and renamed into place
 only when every file, the manifest last, is written: a directory at the requested path is
 therefore never half-written. An existing directory is replaced only with ``force=True``,
-and then only after the new one is complete.
+only if it is empty or a ptirl results directory whose manifest lists every file in it
+(:func:`check_replaceable`: a user's own directory or file is never replaced), and then only
+after the new one is complete.
 
 Every directory carries ``manifest.json`` (:func:`write_manifest`): the ptirl version, the
 dependency versions, Python and platform, the full resolved inputs and their SHA-256 (of a
@@ -45,6 +47,7 @@ __all__ = [
     "ManifestStart",
     "Verification",
     "canonical_json",
+    "check_replaceable",
     "check_writable",
     "environment",
     "read_manifest",
@@ -312,17 +315,58 @@ def verify_results(directory: Path) -> Verification:
 # --------------------------------------------------------------------------- directories
 
 
+def check_replaceable(out: Path, *, force: bool) -> None:
+    """Refuse, with the real reason, to put results at ``out`` if that could lose a file.
+
+    Nothing is refused when ``out`` does not exist. An existing ``out`` is replaced only with
+    ``force`` and only if it is an empty directory or a ptirl results directory: one with a
+    readable manifest that lists every file in it. A file, a symbolic link, a directory
+    without a manifest, or a results directory to which other files were added is never
+    replaced, with or without ``force``.
+
+    Raises ``ValueError`` (one line) otherwise.
+    """
+    out = Path(out)
+    if out.is_symlink():
+        raise ValueError(f"output path {out} is a symbolic link; ptirl never replaces one")
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise ValueError(
+            f"output path {out} exists and is not a directory; ptirl never replaces it "
+            "(choose another --out)"
+        )
+    if not any(out.iterdir()):
+        if not force:
+            raise ValueError(f"output directory {out} exists; pass --force to overwrite it")
+        return
+    try:
+        listed = read_manifest(out)["files"]
+    except ValueError:
+        raise ValueError(
+            f"output directory {out} exists and is not a ptirl results directory (no "
+            f"readable {MANIFEST}); ptirl never replaces it, with or without --force "
+            "(choose another --out)"
+        ) from None
+    extra = [name for name in _listed_files(out) if name not in listed]
+    if extra:
+        shown = ", ".join(extra[:3]) + (f" and {len(extra) - 3} more" if len(extra) > 3 else "")
+        raise ValueError(
+            f"output directory {out} holds files its {MANIFEST} does not list ({shown}); "
+            "ptirl never replaces it, with or without --force (move them or choose another --out)"
+        )
+    if not force:
+        raise ValueError(f"output directory {out} exists; pass --force to overwrite it")
+
+
 def check_writable(out: Path, *, force: bool) -> None:
     """Fail early, before any work, if ``out`` cannot be created.
 
-    Raises ``ValueError`` if ``out`` exists and ``force`` is false, if it exists and is not a
-    directory, or if its nearest existing parent is not a writable directory.
+    Raises ``ValueError`` if ``out`` may not be replaced (:func:`check_replaceable`), or if
+    its nearest existing parent is not a writable directory.
     """
     out = Path(out)
-    if out.exists() and not force:
-        raise ValueError(f"output directory {out} exists; pass --force to overwrite it")
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"output path {out} exists and is not a directory")
+    check_replaceable(out, force=force)
     parent = out.absolute().parent
     while not parent.exists():
         parent = parent.parent
@@ -371,12 +415,11 @@ def write_results(
     the directory ``complete`` or ``incomplete`` with ``reason``. An existing ``out`` is
     replaced only when ``force`` is true, and only after the new directory is complete.
 
-    Raises ``ValueError`` if ``out`` exists and ``force`` is false, or if it cannot be
-    written (read-only, disk full, …); the temporary sibling is removed then.
+    Raises ``ValueError`` if ``out`` may not be replaced (:func:`check_replaceable`), or if
+    it cannot be written (read-only, disk full, …); the temporary sibling is removed then.
     """
     out = Path(out)
-    if out.exists() and not force:
-        raise ValueError(f"output directory {out} exists; pass --force to overwrite it")
+    check_replaceable(out, force=force)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = _make_sibling(out, "")

@@ -61,11 +61,10 @@ def _run_reproduce(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ptirl.experiments.reproduce import reproduce, write_reproduction
-    from ptirl.results import ManifestStart
+    from ptirl.results import ManifestStart, check_writable
 
     out = Path(args.out)
-    if out.exists() and not args.force:
-        raise ValueError(f"output directory {out} exists; pass --force to overwrite it")
+    check_writable(out, force=args.force)
     start = time.perf_counter()
     started = ManifestStart("reproduce", {})
     if args.jobs is not None and args.jobs < 1:

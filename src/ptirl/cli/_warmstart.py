@@ -44,13 +44,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 def _run_warmstart(args: argparse.Namespace) -> int:
     from ptirl.experiments import runner
     from ptirl.experiments.scenario import load_scenario
-    from ptirl.results import ManifestStart, write_json, write_results
+    from ptirl.results import ManifestStart, check_writable, write_json, write_results
 
     sc = load_scenario(args.scenario)
     manifest = ManifestStart("warmstart", {"scenario": sc.model_dump(mode="json")}, seed=sc.seed)
     out = Path(args.out) if args.out else Path("warmstart") / sc.name
-    if out.exists() and not args.force:
-        raise ValueError(f"output directory {out} exists; pass --force to overwrite it")
+    check_writable(out, force=args.force)
     radius = sc.learner.warm_start_radius if args.radius is None else args.radius
     plant = runner.build_plant(sc)
     basis = runner.build_basis(sc, plant.n_state)
