@@ -373,7 +373,7 @@ def test_interrupt_while_writing_removes_the_temporary_directory(tmp_path: Path)
     assert list(tmp_path.iterdir()) == []
 
 
-# --------------------------------------------------------------------------- --force never loses a file
+# ----------------------------------------------------------------- --force never loses a file
 
 
 def _users_directory(tmp_path: Path) -> Path:
