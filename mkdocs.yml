@@ -66,9 +66,14 @@ markdown_extensions:
   - pymdownx.highlight
   - pymdownx.superfences
 
+# MathJax is served by the site itself (offline too): docs/mathjax_offline.py copies it from
+# the django-static-mathjax package (docs extra) into javascripts/mathjax/ at build time.
 extra_javascript:
   - javascripts/mathjax.js
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+  - javascripts/mathjax/tex-mml-chtml.js
+
+hooks:
+  - docs/mathjax_offline.py
 
 plugins:
   - search
