@@ -120,6 +120,16 @@ def test_state_labels_and_units_follow_the_plant() -> None:
     assert unit is None
 
 
+def test_sweep_units_follow_the_plant() -> None:
+    assert plotting.plant_units("manipulator") == ("rad, rad/s", "N·m")
+    assert plotting.plant_units("linear") == (None, None)
+    t = np.linspace(0.0, 1.0, 11)
+    fig = plotting.plot_norm_bands(t, {"a": np.exp(-t)[None, :]}, norm_unit="rad, rad/s")
+    assert fig.axes[0].get_ylabel().startswith(r"$\|x\|_2$ [rad, rad/s]")
+    fig = plotting.plot_peak_u_histograms({"a": np.array([1.0, 2.0])}, [2.0], input_unit=None)
+    assert fig.axes[0].get_xlabel() == r"peak $|u_j|$ over the run"
+
+
 def test_states_have_one_axis_per_unit_a_norm_unit_and_every_design_time() -> None:
     fig = plotting.plot_states(
         _traj(),

@@ -48,6 +48,14 @@ def plant_labels(plant_model: str | None, n_state: int) -> tuple[tuple[str, ...]
     return tuple(f"$x_{{{i + 1}}}$" for i in range(n_state)), None
 
 
+def plant_units(plant_model: str | None) -> tuple[str | None, str | None]:
+    """The units of ``‖x‖`` and of ``u`` for a plant (see :func:`plant_labels`): the
+    manipulator's ``("rad, rad/s", "N·m")`` for ``"manipulator"`` or ``None``, else none."""
+    if plant_model in (None, "manipulator"):
+        return ", ".join(u for u, _ in _unit_groups(STATE_LABELS) if u), INPUT_UNIT
+    return None, None
+
+
 def _split_unit(label: str) -> tuple[str, str | None]:
     m = _UNIT.search(label)
     return (label[: m.start()], m.group(1)) if m else (label, None)
@@ -744,7 +752,7 @@ def plot_norm_comparison(
             ax.set_ylim(bottom=ymin)
         ax.set_title(title)
         ax.set_xlabel("time [s]")
-        ax.set_ylabel(r"$\|x\|$ [state units]")
+        ax.set_ylabel(_norm_label(STATE_LABELS))
         if outside:
             ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
         else:
@@ -989,6 +997,7 @@ def plot_norm_bands(
     *,
     r_x: float | None = None,
     deadlines: Mapping[str, float] | None = None,
+    norm_unit: str | None = None,
 ) -> Figure:
     """Median and 5–95 % band of ``‖x(t)‖`` across runs, one band per label (its run count in
     the legend; log scale); the deadlines ``T_p`` of ``deadlines`` (label -> T_p) marked."""
@@ -1009,7 +1018,8 @@ def plot_norm_bands(
     if r_x is not None:
         ax.axhline(r_x, color="tab:red", ls=":", label=f"$r_x$ = {r_x:g}")
     ax.set_xlabel("time [s]")
-    ax.set_ylabel(r"$\|x\|_2$ (median, 5–95 % band)")
+    unit = f" [{norm_unit}]" if norm_unit else ""
+    ax.set_ylabel(rf"$\|x\|_2${unit} (median, 5–95 % band)")
     ax.legend(fontsize=7)
     return fig
 
@@ -1024,8 +1034,12 @@ def save_sweep_figures(
     u_bar: Sequence[float],
     r_x: float,
     fraction: float,
+    plant_model: str | None = None,
 ) -> list[str]:
     """Write the sweep's PNG figures into ``out``; return the file names.
+
+    ``plant_model`` (the scenario's ``plant.model``) gives the units on the axes
+    (:func:`plant_units`).
 
     ``runs``: the per-run columns (``method``, ``deadline``, ``entry_over_deadline``,
     ``max_abs_u``, ``meets_deadline``); ``min_deadline``: the search's rows.
@@ -1039,8 +1053,9 @@ def save_sweep_figures(
         figs["entry_time_hist.png"] = plot_entry_histograms(
             {k: runs["entry_over_deadline"][m] for k, m in groups.items()}
         )
+        norm_unit, input_unit = plant_units(plant_model)
         figs["peak_u_hist.png"] = plot_peak_u_histograms(
-            {k: runs["max_abs_u"][m] for k, m in groups.items()}, u_bar
+            {k: runs["max_abs_u"][m] for k, m in groups.items()}, u_bar, input_unit=input_unit
         )
         group_deadline = {lab: float(t) for lab, t in zip(labels, runs["deadline"], strict=True)}
         figs["norm_bands.png"] = plot_norm_bands(
@@ -1048,6 +1063,7 @@ def save_sweep_figures(
             {k: norm_grid[m] for k, m in groups.items()},
             r_x=r_x,
             deadlines=group_deadline,
+            norm_unit=norm_unit,
         )
         curves = {}
         for method in dict.fromkeys(runs["method"]):
