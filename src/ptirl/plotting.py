@@ -552,7 +552,9 @@ def plot_weight_groups(
             ax.set_title(f"{gname}: {title}", fontsize=9)
             ax.set_xlabel(xlabel, fontsize=8)
             ax.set_ylabel(r"$\hat W_i(t) - \hat W_i(0)$")
-            ax.legend(ncol=2, fontsize=6, title=r"$\phi_i$ ($\hat W_i(0)$)", title_fontsize=6)
+            ax.legend(
+                ncol=2, fontsize=6, loc="best", title=r"$\phi_i$ ($\hat W_i(0)$)", title_fontsize=6
+            )
     return fig
 
 
@@ -637,11 +639,12 @@ def plot_controls_deadlines(
         _mark_phases(ax, marks, spans, deadline)
         ax.set_title(title)
         ax.set_ylabel(f"applied input $u${unit}")
-        ax.legend(fontsize=6, loc="upper right")
+        # below the +ū line and its label, which sit at the top right
+        ax.legend(fontsize=6, loc="upper right", bbox_to_anchor=(1.0, 0.9))
         _draw_attack(axa, traj, sel, attack_bound, input_unit)
         _mark_deadline(axa, deadline)
         axa.set_xlabel("time [s]")
-        axa.legend(fontsize=6, loc="upper right", ncol=2)
+        axa.legend(fontsize=6, loc="lower right", ncol=2)
     return fig
 
 
@@ -711,9 +714,14 @@ CURVE_STYLES: tuple[Any, ...] = ("-", "--", "-.", ":", (0, (5, 1, 1, 1, 1, 1)))
 CURVE_MARKERS = ("", "o", "s", "^", "v", "D")
 
 
+#: Colours of the curves of a comparison panel: the default cycle less red, which marks the
+#: bounds (r_x, ±ū).
+CURVE_COLORS = ("C0", "C1", "C2", "C4", "C5", "C6", "C7", "C8", "C9")
+
+
 def _curve_style(i: int) -> dict[str, Any]:
     return {
-        "color": f"C{i % 10}",
+        "color": CURVE_COLORS[i % len(CURVE_COLORS)],
         "ls": CURVE_STYLES[i % len(CURVE_STYLES)],
         "marker": CURVE_MARKERS[i % len(CURVE_MARKERS)] or None,
         "markevery": 0.1 + 0.013 * i,
