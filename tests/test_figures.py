@@ -392,6 +392,22 @@ def test_norm_bands_mark_each_deadline_and_show_run_counts() -> None:
     assert "$T_p$ = 4 s" in names
 
 
+def test_feasibility_points_with_equal_results_stay_apart() -> None:
+    r = np.array([0.55, 1.02])
+    curves = {
+        "ū = 8": (r, np.array([4.07, np.nan]), np.array([3.3, 5.0]), np.array([4.07, 5.0])),
+        "ū = 6": (r, np.array([4.07, np.nan]), np.array([3.3, 5.0]), np.array([4.07, 5.0])),
+    }
+    fig = plotting.plot_feasibility(curves, fraction=0.95, norm_unit="rad, rad/s")
+    ax = fig.axes[0]
+    points = [c.lines[0] for c in ax.containers if c.get_label() in curves]
+    assert len(points) == 2
+    assert all(ln.get_linestyle() == "None" for ln in points)
+    assert points[0].get_xdata()[0] != points[1].get_xdata()[0]
+    assert points[0].get_marker() != points[1].get_marker()
+    assert ax.get_xlabel() == r"$\|x_0\|_2$ [rad, rad/s]"
+
+
 def test_sweep_figures_carry_run_counts_and_deadlines(tmp_path: Path) -> None:
     n = 8
     runs = {

@@ -963,25 +963,37 @@ def plot_feasibility(
     curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
     *,
     fraction: float,
+    norm_unit: str | None = None,
 ) -> Figure:
-    """The minimum feasible deadline ``T_p,min`` against ``‖x0‖``, one curve per ``ū``.
+    """The minimum feasible deadline ``T_p,min`` against ``‖x0‖``, one set of points per ``ū``.
 
     ``curves[label] = (radius, t_min, lower, upper)``: ``t_min`` the smallest deadline that
     met ``fraction`` (NaN where none up to the search's top), ``[lower, upper]`` the final
-    bisection bracket (drawn as error bars).
+    bisection bracket (drawn as error bars). Points only (the deadline between two radii
+    searched was not measured), each label with its own marker and nudged sideways, so that
+    labels with equal results stay apart.
     """
-    fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(7.5, 4.2), constrained_layout=True)
     n = max(len(curves), 1)
+    markers = ("o", "s", "^", "D", "v")
+    radii = np.concatenate([np.asarray(c[0], dtype=float) for c in curves.values()] + [np.ones(0)])
+    span = float(np.ptp(radii)) if radii.size > 1 else 1.0
     for i, (label, (r, t, lo, hi)) in enumerate(curves.items()):
         r, t, lo, hi = (np.asarray(a, dtype=float) for a in (r, t, lo, hi))
         err = np.vstack([np.clip(t - lo, 0, None), np.clip(hi - t, 0, None)])
         ok = np.isfinite(t)
-        # points only: the deadline between two radii searched was not measured
-        (line, *_) = ax.errorbar(r[ok], t[ok], yerr=err[:, ok], fmt="o", capsize=3, label=label)
+        shift = (i - (n - 1) / 2) * 0.015 * max(span, 0.1)
+        color = f"C{i % 10}"
+        ax.errorbar(
+            r[ok] + shift,
+            t[ok],
+            yerr=err[:, ok],
+            fmt=markers[i % len(markers)],
+            capsize=3,
+            color=color,
+            label=label,
+        )
         if np.any(~ok):
-            # in this curve's colour, nudged sideways so that several ū stay apart
-            span = float(np.ptp(r)) if r.size > 1 else 1.0
-            shift = (i - (n - 1) / 2) * 0.012 * max(span, 0.1)
             tops = ", ".join(f"{v:g}" for v in sorted(set(hi[~ok].tolist())))
             ax.plot(
                 r[~ok] + shift,
@@ -989,10 +1001,11 @@ def plot_feasibility(
                 "x",
                 ms=8,
                 mew=1.5,
-                color=line.get_color(),
+                color=color,
                 label=f"{label}: none met up to {tops} s",
             )
-    ax.set_xlabel(r"$\|x_0\|$")
+    unit = f" [{norm_unit}]" if norm_unit else ""
+    ax.set_xlabel(rf"$\|x_0\|_2${unit}")
     ax.set_ylabel(r"$T_{p,\min}$ [s]")
     ax.set_title(f"smallest deadline met by {100 * fraction:g} % of the runs", fontsize=9)
     ax.legend(fontsize=7)
@@ -1092,7 +1105,9 @@ def save_sweep_figures(
             )
         arrays = {k: np.asarray(v).T for k, v in feas.items()}
         figs["feasibility.png"] = plot_feasibility(
-            {k: (a[0], a[1], a[2], a[3]) for k, a in arrays.items()}, fraction=fraction
+            {k: (a[0], a[1], a[2], a[3]) for k, a in arrays.items()},
+            fraction=fraction,
+            norm_unit=plant_units(plant_model)[0],
         )
     for name, fig in figs.items():
         fig.savefig(out / name, dpi=120)
