@@ -8,18 +8,12 @@ import sys
 import warnings
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-from pydantic import ValidationError
+from ptirl.design import DesignParameters
 
-from ptirl.design import (
-    DesignParameters,
-    DesignResult,
-    design,
-    format_validation_error,
-    load_design_parameters,
-)
+if TYPE_CHECKING:
+    from ptirl.design import DesignResult
 
 
 def _flag(name: str) -> str:
@@ -71,6 +65,10 @@ def _run_design(args: argparse.Namespace) -> int:
         for name in DesignParameters.model_fields
         if getattr(args, name) is not None
     }
+    import numpy as np
+    from pydantic import ValidationError
+
+    from ptirl.design import design, format_validation_error, load_design_parameters
     from ptirl.results import ManifestStart, check_writable, write_json, write_results
 
     if args.out is not None:

@@ -7,11 +7,8 @@ import csv
 import json
 import os
 import sys
-import time
 from pathlib import Path
-from typing import Any, TextIO
-
-from ptirl.experiments.sweep import ProgressMeter
+from typing import Any
 
 #: ``--quick``: a small study that shows the whole pipeline in a few minutes.
 QUICK = {"n_runs": 16, "runs_per_radius": 8, "radii": [0.55, 1.48, 2.40], "max_steps": 4}
@@ -83,42 +80,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.set_defaults(handler=_run_sweep)
     return p
-
-
-class TextProgress(ProgressMeter):
-    """A plain-text progress line per chunk on ``stream`` (stderr)."""
-
-    def __init__(self, stream: TextIO | None = None) -> None:
-        self.stream = stream or sys.stderr
-        self.total = self.done = 0
-        self.label = ""
-        self.t0 = time.perf_counter()
-
-    def _say(self, text: str) -> None:
-        print(f"[ptirl sweep] {text}", file=self.stream, flush=True)
-
-    def start(self, total: int, label: str) -> None:
-        """A phase of ``total`` runs begins."""
-        self.total, self.done, self.label, self.t0 = total, 0, label, time.perf_counter()
-        self._say(f"{label}: {total} runs")
-
-    def advance(self, n: int) -> None:
-        """``n`` more runs finished."""
-        self.done += n
-        elapsed = time.perf_counter() - self.t0
-        left = elapsed / self.done * (self.total - self.done) if self.done else float("nan")
-        bar = "#" * round(20 * self.done / max(self.total, 1))
-        self._say(
-            f"{self.label}: [{bar:<20s}] {self.done}/{self.total} runs, "
-            f"{elapsed:.0f} s elapsed, ~{left:.0f} s left"
-        )
-
-    def note(self, text: str) -> None:
-        """A line about other work (data protocols)."""
-        self._say(text)
-
-    def close(self) -> None:
-        """The phase ended."""
 
 
 def parse_method(text: str) -> dict[str, Any]:
@@ -225,6 +186,7 @@ def _print_tables(result: Any) -> None:
 
 
 def _run_sweep(args: argparse.Namespace) -> int:
+    from ptirl.cli._progress import TextProgress
     from ptirl.experiments.batch import DaskExecutor, LocalExecutor
     from ptirl.experiments.sweep import load_sweep, run_sweep
     from ptirl.results import (

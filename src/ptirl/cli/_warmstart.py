@@ -7,8 +7,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``ptirl warmstart``."""
@@ -42,6 +40,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _run_warmstart(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from ptirl.experiments import runner
     from ptirl.experiments.scenario import load_scenario
     from ptirl.results import ManifestStart, check_writable, write_json, write_results
