@@ -21,9 +21,11 @@ import sys
 import time
 from pathlib import Path
 
-#: (label, arguments to ``ptirl``); ``None`` is the bare interpreter, for reference.
-CASES: list[tuple[str, list[str] | None]] = [
-    ("python -c pass", None),
+#: (label, arguments to ``ptirl``); a string is a Python statement timed for reference.
+CASES: list[tuple[str, list[str] | str]] = [
+    ("python -c pass", "pass"),
+    ("python -c 'import numpy'", "import numpy"),
+    ("python -c 'import jax'", "import jax"),
     ("ptirl --version", ["--version"]),
     ("ptirl --help", ["--help"]),
     ("ptirl run --help", ["run", "--help"]),
@@ -43,9 +45,13 @@ _DRIVER = (
 )
 
 
-def time_case(args: list[str] | None, repeat: int) -> tuple[float, bool]:
+def time_case(args: list[str] | str, repeat: int) -> tuple[float, bool]:
     """Median wall time of ``repeat`` fresh runs, and whether JAX was imported."""
-    cmd = [sys.executable, "-c", "pass"] if args is None else [sys.executable, "-c", _DRIVER, *args]
+    cmd = (
+        [sys.executable, "-c", args]
+        if isinstance(args, str)
+        else [sys.executable, "-c", _DRIVER, *args]
+    )
     times, jax_imported = [], False
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -70,8 +76,10 @@ def main() -> None:
     for label, case in CASES:
         seconds, jax_imported = time_case(case, args.repeat)
         rows.append({"command": label, "median_s": seconds, "jax_imported": jax_imported})
-        jax_note = "" if case is None else ("  imports JAX" if jax_imported else "  no JAX")
-        print(f"  {label:<24s} {seconds:7.3f} s{jax_note}")
+        jax_note = (
+            "" if isinstance(case, str) else ("  imports JAX" if jax_imported else "  no JAX")
+        )
+        print(f"  {label:<26s} {seconds:7.3f} s{jax_note}")
     if args.json is not None:
         args.json.write_text(json.dumps({"repeat": args.repeat, "rows": rows}, indent=2) + "\n")
 

@@ -75,19 +75,14 @@ Layers (arrows point downward only):
 from __future__ import annotations
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any
 
 from ptirl._jax import enable_x64
 
 enable_x64()  # before any JAX import, ours or the user's (idempotent; see ptirl._jax)
 
-try:
-    __version__ = version("ptirl")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0.0.0+unknown"
-
 if TYPE_CHECKING:  # what the lazy names below are, for type checkers and IDEs
+    __version__: str
     from ptirl import basis as basis
     from ptirl import design as design
     from ptirl import experiments as experiments
@@ -303,9 +298,20 @@ __all__ = [
 ]
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ptirl")
+    except PackageNotFoundError:  # running from a source tree without installation
+        return "0.0.0+unknown"
+
+
 def __getattr__(name: str) -> Any:
     """Import a public name's module on first use (PEP 562) and keep the value."""
-    if name in _LAZY:
+    if name == "__version__":  # package metadata: read on first use, like the rest
+        value: Any = _version()
+    elif name in _LAZY:
         module, attribute = _LAZY[name]
         value = getattr(importlib.import_module(module), attribute)
     elif name in _SUBMODULES:
