@@ -22,17 +22,13 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
-import ptirl._jax  # noqa: F401
-
-# isort: split
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from ptirl import BUILTIN
 from ptirl.experiments import protocol as P
 from ptirl.experiments import runner as R
-from ptirl.experiments.scenario import BUILTIN
 from ptirl.learner.replay import ReplayStack, _hopeless, _swap, record, select_informative
 
 

@@ -21,19 +21,21 @@ import statistics
 import time
 from pathlib import Path
 
-import numpy as np
-
-import ptirl._jax  # noqa: F401
-
-# isort: split
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+import ptirl
+from ptirl import BUILTIN, DesignParameters, DesignResult, Scenario, ZeroSignal
 from ptirl.experiments import runner as R
 from ptirl.experiments.protocol import closed_loop_costs, closed_loop_program, sample_ball
-from ptirl.experiments.scenario import BUILTIN
 from ptirl.learner.search import central_difference
-from ptirl.signals import ZeroSignal
+
+
+def design_for(sc: Scenario, n_basis: int) -> DesignResult:
+    """The scenario's gains for a basis of ``n_basis`` functions (as the runner designs them)."""
+    params = DesignParameters.model_validate({**sc.design.model_dump(), "n_basis": n_basis})
+    return ptirl.design.design(params)
 
 
 def _median(fn, repeat: int) -> float:
@@ -55,7 +57,7 @@ def main() -> None:
     lrn = sc.learner
     plant = R.build_plant(sc)
     basis = R.build_basis(sc, plant.n_state)
-    res = R._design(sc.design, n_basis=basis.size)
+    res = design_for(sc, basis.size)
     game = R.build_game(sc, plant, res.lambda_x)
     x0s = sample_ball(
         lrn.policy_search_starts, plant.n_state, lrn.bank_radius, np.random.default_rng(0)

@@ -19,23 +19,32 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-import ptirl._jax  # noqa: F401
-
-# isort: split
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+import ptirl
+from ptirl import (
+    BUILTIN,
+    DesignParameters,
+    DesignResult,
+    IRLController,
+    PaperAttack,
+    PaperDisturbance,
+    Scenario,
+)
 from ptirl.experiments import runner as R
 from ptirl.experiments.protocol import build_stack
-from ptirl.experiments.scenario import BUILTIN
-from ptirl.learner import IRLController
-from ptirl.signals import PaperAttack, PaperDisturbance
 from ptirl.simulate import make_simulator
 
 sys.path.insert(0, str(Path(__file__).parent))
 import numpy_reference
+
+
+def design_for(sc: Scenario, n_basis: int) -> DesignResult:
+    """The scenario's gains for a basis of ``n_basis`` functions (as the runner designs them)."""
+    params = DesignParameters.model_validate({**sc.design.model_dump(), "n_basis": n_basis})
+    return ptirl.design.design(params)
 
 
 def main() -> None:
@@ -48,7 +57,7 @@ def main() -> None:
     sc = BUILTIN["paper-tp2.2"]
     plant = R.build_plant(sc)
     basis = R.build_basis(sc, plant.n_state)
-    res = R._design(sc.design, n_basis=basis.size)
+    res = design_for(sc, basis.size)
     game = R.build_game(sc, plant, res.lambda_x)
     dt, horizon = sc.simulation.dt, sc.simulation.horizon
     n_steps = round(horizon / dt)

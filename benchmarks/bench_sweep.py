@@ -36,15 +36,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-import ptirl._jax  # noqa: F401
-
-# isort: split
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+import ptirl
 import ptirl.learner.critic as critic_module
+from ptirl import BUILTIN, DesignParameters, DesignResult, PaperAttack, PaperDisturbance, Scenario
 from ptirl.experiments import runner as R
 from ptirl.experiments.batch import (
     BatchSimulator,
@@ -57,12 +55,16 @@ from ptirl.experiments.batch import (
     _loss_terms_fast,
 )
 from ptirl.experiments.protocol import build_stack
-from ptirl.experiments.scenario import BUILTIN
 from ptirl.experiments.sweep import SweepSpec, _draw, run_sweep
-from ptirl.signals import PaperAttack, PaperDisturbance
 from ptirl.simulate import make_simulator
 
 W_FIXED = np.array([3.0, 0.5, 0.2, 0.1, 2.0, 0.1, 0.2, 0.4, 0.05, 0.3])
+
+
+def design_for(sc: Scenario, n_basis: int) -> DesignResult:
+    """The scenario's gains for a basis of ``n_basis`` functions (as the runner designs them)."""
+    params = DesignParameters.model_validate({**sc.design.model_dump(), "n_basis": n_basis})
+    return ptirl.design.design(params)
 
 
 def _median_time(fn: Any, repeat: int) -> tuple[float, list[float]]:
@@ -78,7 +80,7 @@ def setup() -> dict[str, Any]:
     sc = BUILTIN["paper-tp2.2"]
     plant = R.build_plant(sc)
     basis = R.build_basis(sc, plant.n_state)
-    res = R._design(sc.design, n_basis=basis.size)
+    res = design_for(sc, basis.size)
     ctrl = _controller(sc, plant, basis, res.lambda_x, R.build_critic(sc, res))
     stack = build_stack(
         plant,

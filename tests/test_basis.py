@@ -7,14 +7,10 @@ import math
 import re
 from typing import final
 
-import numpy as np
-import pytest
-
-import ptirl._jax  # noqa: F401
-
-# isort: split
 import jax
 import jax.numpy as jnp
+import numpy as np
+import pytest
 
 from ptirl.basis import (
     Basis,

@@ -4,13 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import numpy as np
 import pytest
-
-import ptirl._jax  # noqa: F401
-
-# isort: split
-import jax
 
 from ptirl.basis import ConcatBasis, PolynomialBasis, PowerBasis, check_vanishes_at_origin
 

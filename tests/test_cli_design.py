@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from pydantic import ValidationError
 
-from ptirl.cli import _design, build_parser, main
+from ptirl.cli import build_parser, main
 from ptirl.design import DesignParameters, design, format_validation_error, load_design_parameters
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "design.toml"
@@ -91,8 +91,8 @@ def test_json_reproduces_the_paper(capsys, deadline, expected):
 
 
 def test_every_parameter_has_a_flag(capsys):
-    build_parser()  # the full parser builds
-    design_parser = _design.add_parser(argparse.ArgumentParser().add_subparsers())
+    commands = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    design_parser = commands.choices["design"]
     flags = {opt for action in design_parser._actions for opt in action.option_strings}
     for name, field in DesignParameters.model_fields.items():
         flag = "--" + name.replace("_", "-")

@@ -2,12 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-import ptirl._jax  # noqa: F401
-
-# isort: split
 import jax.numpy as jnp
+import numpy as np
 
 from ptirl.basis import PolynomialBasis
 from ptirl.game import Game

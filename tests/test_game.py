@@ -4,18 +4,14 @@ from __future__ import annotations
 
 import math
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.integrate
 import scipy.optimize
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import ptirl._jax  # noqa: F401
-
-# isort: split
-import jax
-import jax.numpy as jnp
 
 from ptirl.game import (
     Game,

@@ -5,13 +5,9 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import numpy as np
-
-import ptirl._jax
-
-# isort: split
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 import ptirl.learner
 from ptirl.basis import PolynomialBasis

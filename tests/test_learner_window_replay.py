@@ -4,16 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import ptirl._jax  # noqa: F401
-
-# isort: split
-import jax
-import jax.numpy as jnp
 
 from ptirl.learner import (
     ReplayStack,

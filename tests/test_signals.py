@@ -8,14 +8,10 @@ import textwrap
 from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
-import pytest
-
-import ptirl._jax  # noqa: F401
-
-# isort: split
 import jax
 import jax.numpy as jnp
+import numpy as np
+import pytest
 
 from ptirl.signals import (
     DecayingMultiSine,

@@ -25,7 +25,7 @@ import scipy.linalg
 from gymnasium.utils.env_checker import check_env
 
 import ptirl.gym_env  # registers ptirl/SecureManipulator-v0
-from ptirl.plants import TwoLinkManipulator
+from ptirl import TwoLinkManipulator
 
 env = gym.make(ptirl.gym_env.ENV_ID, deadline=2.2)
 with warnings.catch_warnings(record=True) as caught:

@@ -19,22 +19,25 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 from scipy.integrate import solve_ivp
 
-import ptirl._jax  # noqa: F401  (float64 before any JAX array exists)
-
-# isort: split
-import jax
-import jax.numpy as jnp
-
-from ptirl.basis import PolynomialBasis
-from ptirl.design import DesignParameters, design
+from ptirl import (
+    ControllerState,
+    DecayingMultiSine,
+    DesignParameters,
+    Game,
+    IRLController,
+    PaperAttack,
+    PaperDisturbance,
+    PolynomialBasis,
+    PredefinedTimeCritic,
+    TwoLinkManipulator,
+)
+from ptirl.design import design
 from ptirl.experiments.protocol import build_stack
-from ptirl.game import Game
-from ptirl.learner import ControllerState, IRLController, PredefinedTimeCritic
-from ptirl.plants import TwoLinkManipulator
-from ptirl.signals import DecayingMultiSine, PaperAttack, PaperDisturbance
 from ptirl.simulate import simulate
 
 DT = 1e-3  # sample time of the controller [s]

@@ -31,17 +31,15 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
-from ptirl.basis import PolynomialBasis
-from ptirl.design import (
+from ptirl import (
     DesignParameters,
-    ResidualConstants,
+    PolynomialBasis,
     certify,
-    design,
-    mismatch_coefficients,
+    load_plant,
+    load_scenario,
+    run_scenario,
 )
-from ptirl.experiments.runner import run_scenario
-from ptirl.experiments.scenario import load_scenario
-from ptirl.plants import load_plant
+from ptirl.design import ResidualConstants, design, mismatch_coefficients
 
 HERE = Path(__file__).resolve().parent
 

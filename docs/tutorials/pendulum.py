@@ -13,13 +13,10 @@ from __future__ import annotations
 
 import dataclasses
 
-import ptirl._jax  # noqa: F401  (float64)
-
-# isort: split
 import jax
 import jax.numpy as jnp
 
-from ptirl.plants import ControlAffinePlant
+from ptirl import ControlAffinePlant
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

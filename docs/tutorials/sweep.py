@@ -64,9 +64,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ptirl import Scenario, SweepSpec, load_scenario, load_sweep, run_sweep, scenario_to_toml
 from ptirl.experiments.batch import LocalExecutor
-from ptirl.experiments.scenario import Scenario, load_scenario, scenario_to_toml
-from ptirl.experiments.sweep import NoProgress, SweepSpec, load_sweep, run_sweep
+from ptirl.experiments.sweep import NoProgress
 from ptirl.plotting import plot_compliance, save_sweep_figures
 
 HERE = Path(__file__).resolve().parent
