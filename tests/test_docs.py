@@ -6,6 +6,7 @@ these tests check the generator's inputs and outputs without running the tutoria
 
 from __future__ import annotations
 
+import ast
 import importlib.util
 import re
 import sys
@@ -124,3 +125,43 @@ def test_griffe_extension_rewrites_roles_and_math() -> None:
     assert "\\(\\alpha_c\\)" in text
     assert "\\[\nx = 1\n\\]" in text
     assert text.endswith("End.")
+
+
+def _code_blocks(path: Path, language: str) -> list[str]:
+    text = path.read_text(encoding="utf-8")
+    return re.findall(rf"^```{language}\n(.*?)^```", text, re.M | re.S)
+
+
+def _public_api_snippet(path: Path) -> str:
+    blocks = [b for b in _code_blocks(path, "python") if "ptirl.prepare(" in b]
+    assert len(blocks) == 1, f"{path.name}: one 'Use it from Python' snippet"
+    return blocks[0]
+
+
+def test_the_python_snippet_uses_public_names_only() -> None:
+    """README and docs/index.md show the same snippet; every ``ptirl.NAME`` in it is public
+    (the snippet itself was run when it was written: it takes minutes)."""
+    import ptirl
+
+    readme = _public_api_snippet(ROOT / "README.md")
+    assert _public_api_snippet(ROOT / "docs" / "index.md") == readme
+    tree = ast.parse(readme)
+    used = {
+        node.attr
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Attribute)
+        and isinstance(node.value, ast.Name)
+        and node.value.id == "ptirl"
+    }
+    assert used
+    assert used <= set(ptirl.__all__) | {"design", "simulate"}, used - set(ptirl.__all__)
+    imports = [n for n in ast.walk(tree) if isinstance(n, ast.Import | ast.ImportFrom)]
+    assert [ast.unparse(n) for n in imports] == ["import ptirl"]
+
+
+def test_the_readme_quick_start_is_two_commands() -> None:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Quick start\n", 1)[1].split("\n## ", 1)[0]
+    commands = [b.strip() for b in re.findall(r"^```sh\n(.*?)^```", section, re.M | re.S)]
+    assert len(commands) == 2
+    assert all("\n" not in c for c in commands), commands
