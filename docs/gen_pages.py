@@ -174,6 +174,42 @@ def cli_reference() -> str:
 # --------------------------------------------------------------------------- API reference
 
 
+def public_names() -> dict[str, tuple[str, str]]:
+    """``{name: (module, attribute)}`` of ``import ptirl``, read from the typed imports of
+    ``ptirl/__init__.py`` (the lazy names are these; ``tests/test_public_api.py`` checks it)."""
+    import ptirl
+
+    tree = ast.parse((SRC / "__init__.py").read_text(encoding="utf-8"))
+    out: dict[str, tuple[str, str]] = {}
+    for node in tree.body:
+        if isinstance(node, ast.If) and ast.unparse(node.test) == "TYPE_CHECKING":
+            for stmt in node.body:
+                if isinstance(stmt, ast.ImportFrom) and stmt.module and stmt.module != "ptirl":
+                    out.update({a.asname or a.name: (stmt.module, a.name) for a in stmt.names})
+    return {name: out[name] for name in ptirl.__all__ if name in out}
+
+
+def public_api_table() -> list[str]:
+    """The API page's table of the names of ``import ptirl``: where each one is documented
+    and the first line of its docstring."""
+    import ptirl
+
+    rows = ["## The names of `import ptirl`", "", "| name | documented at | what it is |"]
+    rows.append("|---|---|---|")
+    for name, (module, attribute) in public_names().items():
+        obj = getattr(ptirl, name)
+        if inspect.isclass(obj) or inspect.isfunction(obj):
+            target = f"{obj.__module__}.{obj.__qualname__}"
+            summary = (inspect.getdoc(obj) or "").split("\n\n")[0]
+            summary = re.sub(r":\w+:`~?([^`]+)`", r"``\1``", summary)  # roles as code
+        else:  # a constant: documented by its module
+            target, summary = f"{module}.{attribute}", f"see `{module}`"
+        link = f'<autoref identifier="{target}" optional><code>{target}</code></autoref>'
+        alias = "" if name == attribute else f" (= `{attribute}`)"
+        rows.append(f"| `ptirl.{name}`{alias} | {link} | {_cell(summary)} |")
+    return [*rows, ""]
+
+
 def api_pages() -> dict[str, str]:
     """``{"reference/api/<part>.md": markdown}``: mkdocstrings directives per module."""
     groups: dict[str, list[str]] = defaultdict(list)
@@ -195,6 +231,7 @@ def api_pages() -> dict[str, str]:
             is_package = (SRC.parent / Path(*mod.split("."))).is_dir()
             if mod == "ptirl":
                 lines += ["::: ptirl", "    options:", "      members: false", ""]
+                lines += public_api_table()
                 continue
             if is_package:
                 # the package's docstring here; its members on the pages of its modules

@@ -96,6 +96,18 @@ def test_api_pages_cover_every_public_module_and_are_in_the_nav() -> None:
         assert rel in nav, f"{rel} is generated but not in mkdocs.yml's nav"
 
 
+def test_the_api_page_of_ptirl_lists_every_public_name() -> None:
+    import ptirl
+
+    page = gen_pages.api_pages()["reference/api/ptirl.md"]
+    assert page.startswith("# `ptirl`\n\n::: ptirl\n")
+    for name in ptirl.__all__:
+        if name != "__version__":
+            assert f"| `ptirl.{name}`" in page, name
+    assert "| `ptirl.prepare` (= `prepare_scenario`) |" in page
+    assert ":func:" not in page
+
+
 def test_tutorials_exist_and_are_listed() -> None:
     nav = (ROOT / "mkdocs.yml").read_text(encoding="utf-8")
     for script, extras in gen_pages.TUTORIAL_LIST:
