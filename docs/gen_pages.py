@@ -206,7 +206,8 @@ def public_api_table() -> list[str]:
             target, summary = f"{module}.{attribute}", f"see `{module}`"
         link = f'<autoref identifier="{target}" optional><code>{target}</code></autoref>'
         alias = "" if name == attribute else f" (= `{attribute}`)"
-        rows.append(f"| `ptirl.{name}`{alias} | {link} | {_cell(summary)} |")
+        summary = " ".join(summary.split()).replace("|", "\\|")  # code spans keep [ ] * as is
+        rows.append(f"| `ptirl.{name}`{alias} | {link} | {summary} |")
     return [*rows, ""]
 
 
