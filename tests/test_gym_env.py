@@ -143,7 +143,10 @@ def test_truncation_termination_and_deadline_metrics() -> None:
     assert terminated
     assert not truncated
     assert info["left_omega"]
-    assert 4.0 < np.linalg.norm(obs) < 4.05
+    # the step out of Ω is not applied: the last observation is the last state in Ω
+    assert 3.95 < np.linalg.norm(obs) <= 4.0
+    assert env.observation_space.contains(obs)
+    assert info["state_norm"] == pytest.approx(np.linalg.norm(obs), rel=1e-15)
     assert 0.5 < info["t"] < 1.0
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(2))
@@ -169,3 +172,36 @@ def test_bad_arguments_are_rejected() -> None:
     env.reset()
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros(3))
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_a_non_finite_action_is_refused(bad: float) -> None:
+    env = SecureManipulatorEnv()
+    env.reset()
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([0.0, bad]))
+    obs, reward, *_ = env.step(np.zeros(2))  # the refused action did not advance the env
+    assert np.isfinite(reward)
+    assert env.observation_space.contains(obs)
+
+
+@pytest.mark.parametrize("radius", [4.0, 2.5])
+def test_observation_space_is_bounded_by_the_termination_radius(radius: float) -> None:
+    """The box is [−r, r]ⁿ around Ω = {‖x‖ ≤ r}; every observation of an episode that ends
+    by leaving Ω, at one and at several RK4 steps per action, lies in it."""
+    for substeps in (1, 7):
+        env = SecureManipulatorEnv(omega_radius=radius, substeps=substeps)
+        np.testing.assert_array_equal(env.observation_space.high, np.full(4, radius))
+        np.testing.assert_array_equal(env.observation_space.low, np.full(4, -radius))
+        obs, _ = env.reset()
+        norms = [np.linalg.norm(obs)]
+        for _ in range(3000):
+            obs, reward, terminated, truncated, info = env.step(np.array([8.0, -8.0]))
+            assert env.observation_space.contains(obs)
+            assert np.isfinite(reward)
+            norms.append(np.linalg.norm(obs))
+            if terminated or truncated:
+                break
+        assert terminated and info["left_omega"]
+        assert max(norms) <= radius
+        assert info["t"] == pytest.approx(round(info["t"] / 1e-3) * 1e-3, abs=1e-12)

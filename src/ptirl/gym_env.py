@@ -4,13 +4,14 @@ The task of ``sec:simulation`` as a reinforcement-learning environment, so that 
 agent can be compared with ptirl's learner on the same plant, cost, attack and disturbance:
 
 * **plant** -- :class:`ptirl.plants.TwoLinkManipulator`, integrated by classical RK4 with
-  step ``dt`` (1 ms) while the action is held (zero-order hold), exactly as
-  :mod:`ptirl.simulate` integrates it; the attack ``a(t)`` and disturbance ``d(t)`` are
-  evaluated at the RK4 stage times;
+  step ``dt`` (1 ms) while the action is held (zero-order hold): the loop of
+  :func:`ptirl.simulate.closed_loop`, as ``ptirl run`` integrates it; the attack ``a(t)``
+  and disturbance ``d(t)`` are evaluated at the RK4 stage times;
 * **action** -- the applied torque ``u ∈ Box(−ū, ū)`` (N·m, float64); actions outside the box
-  are clipped to it. Agents that want ``[−1, 1]`` wrap the env in
-  ``gymnasium.wrappers.RescaleAction``;
-* **observation** -- the state ``x = (q1, q2, q̇1, q̇2)`` (float64);
+  are clipped to it; a non-finite action raises ``ValueError``. Agents that want ``[−1, 1]``
+  wrap the env in ``gymnasium.wrappers.RescaleAction``;
+* **observation** -- the state ``x = (q1, q2, q̇1, q̇2)`` (float64) in ``Ω``, so the space is
+  the box ``[−omega_radius, omega_radius]⁴`` around the ball;
 * **exogenous signals** -- the paper's FDI attack :func:`ptirl.signals.PaperAttack` (matched,
   enters like ``u``) and torque disturbance :func:`ptirl.signals.PaperDisturbance`, unknown
   to the agent (neither is in the observation);
@@ -21,9 +22,11 @@ agent can be compared with ptirl's learner on the same plant, cost, attack and d
   deadline (``eq:lambda_x``); the control penalty ``U(u)`` (``eq:nonquadratic_cost``) is
   evaluated on ``u`` itself with :func:`ptirl.game.control_penalty`, which is finite on the
   closed box (``|u| = ū`` is a valid action; the pre-activation ``atanh(u/ū)`` is not);
-* **episode end** -- *terminated* when the state leaves the operating domain
-  ``Ω = {‖x‖ ≤ omega_radius}`` (checked at every RK4 step; the state is not advanced after
-  the first sample outside Ω) or becomes non-finite; *truncated* at the horizon (12 s);
+* **episode end** -- *terminated* when an RK4 step would take the state out of the
+  operating domain ``Ω = {‖x‖ ≤ omega_radius}`` or make it non-finite (checked at every
+  RK4 step); that step is not applied, so the last observation and ``info["t"]`` are the
+  last state in Ω and its time (the step's running cost is in the reward); *truncated* at
+  the horizon (12 s);
 * **info** -- the deadline metrics: ``t``, ``state_norm`` ``‖x‖``, ``deadline`` ``T_p``,
   ``r_x``, ``inside_r_x`` (``‖x‖ ≤ r_x``), ``entry_time`` (the time since which ``‖x‖ ≤ r_x``
   has held up to now, ``None`` while outside), ``state_norm_at_deadline`` (``None`` before
@@ -78,6 +81,7 @@ from ptirl.design import DesignParameters, design
 from ptirl.game import Game, control_penalty, state_penalty
 from ptirl.plants import TwoLinkManipulator
 from ptirl.signals import PaperAttack, PaperDisturbance, Signal, ZeroSignal
+from ptirl.simulate import Sample, closed_loop, held_input
 
 __all__ = ["ENV_ID", "PAPER_X0", "SecureManipulatorEnv"]
 
@@ -112,15 +116,8 @@ def _make_step(
     """Compile ``step(x, u, n) -> (x_next, reward, left, taken, a, d)`` for action number ``n``.
 
     ``a``, ``d`` are the signals at the start of the step; ``taken`` counts the RK4 steps
-    done before the state left Ω (``substeps`` if it did not).
+    applied (``substeps`` unless one would have left Ω).
     """
-
-    def rhs(t: jax.Array, x: jax.Array, u: jax.Array) -> jax.Array:
-        return (
-            plant.drift(x)
-            + plant.input_map(x) @ (u + attack(t))
-            + plant.disturbance_map(x) @ disturbance(t)
-        )
 
     def cost(t: jax.Array, x: jax.Array, u: jax.Array) -> jax.Array:
         a, d = attack(t), disturbance(t)
@@ -131,26 +128,34 @@ def _make_step(
             - game.gamma_d**2 * d @ game.S @ d
         )
 
-    def step(x: jax.Array, u: jax.Array, n: jax.Array) -> Any:
-        def body(carry: Any, j: jax.Array) -> Any:
-            x, left, reward, taken = carry
-            t = (n * substeps + j) * dt
-            k1 = rhs(t, x, u)
-            k2 = rhs(t + 0.5 * dt, x + 0.5 * dt * k1, u)
-            k3 = rhs(t + 0.5 * dt, x + 0.5 * dt * k2, u)
-            k4 = rhs(t + dt, x + dt * k3, u)
-            x_new = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            active = ~left
-            reward = reward - jnp.where(active, cost(t, x, u) * dt, 0.0)
-            x = jnp.where(active, x_new, x)
-            taken = taken + active.astype(taken.dtype)
-            left = left | ~jnp.all(jnp.isfinite(x)) | (jnp.linalg.norm(x) > omega_radius)
-            return (x, left, reward, taken), None
+    def leave_omega(m: Any, s: Sample) -> tuple[Any, jax.Array, Any, None]:
+        """Reward of the RK4 step; a step out of Ω (or to a non-finite state) is not applied."""
+        left, reward, taken = m
+        active = ~left
+        reward = reward - jnp.where(active, cost(s.t, s.x, s.u) * dt, 0.0)
+        leaves = ~jnp.all(jnp.isfinite(s.x_next)) | (jnp.linalg.norm(s.x_next) > omega_radius)
+        move = active & ~leaves
+        x = jnp.where(move, s.x_next, s.x)
+        taken = taken + move.astype(taken.dtype)
+        return (left | leaves, reward, taken), x, s.state_next, None
 
-        init = (x, jnp.asarray(False), jnp.asarray(0.0), jnp.asarray(0))
-        (x, left, reward, taken), _ = jax.lax.scan(body, init, jnp.arange(substeps))
+    def step(x: jax.Array, u: jax.Array, n: jax.Array) -> Any:
+        # each RK4 step is a sample of the loop (Ω is checked after every one)
+        res = closed_loop(
+            plant,
+            held_input(u),
+            x,
+            dt=dt,
+            n_samples=substeps,
+            attack=attack,
+            disturbance=disturbance,
+            start=n * substeps,
+            monitor=leave_omega,
+            monitor0=(jnp.asarray(False), jnp.asarray(0.0), jnp.asarray(0)),
+        )
+        left, reward, taken = res.monitor
         t0 = n * substeps * dt
-        return x, reward, left, taken, attack(t0), disturbance(t0)
+        return res.x, reward, left, taken, attack(t0), disturbance(t0)
 
     return jax.jit(step)
 
@@ -231,9 +236,9 @@ class SecureManipulatorEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.max_actions = max(1, round(self.horizon / (self.dt * self.substeps)))
         self.u_bar = np.asarray(self.game.u_bar, dtype=np.float64)
         self.action_space = spaces.Box(low=-self.u_bar, high=self.u_bar, dtype=np.float64)
-        # Every finite state is a valid observation; Ω is a ball, reported through info.
-        big = np.finfo(np.float64).max
-        self.observation_space = spaces.Box(low=-big, high=big, shape=(n,), dtype=np.float64)
+        # every observation lies in the ball Ω, hence in this box
+        r = self.omega_radius
+        self.observation_space = spaces.Box(low=-r, high=r, shape=(n,), dtype=np.float64)
         self._step = _make_step(
             self.plant,
             self.game,
@@ -327,17 +332,22 @@ class SecureManipulatorEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         reward : float
             ``−∫ ℓ dt`` over the step (left Riemann sum at the RK4 grid).
         terminated : bool
-            The state left Ω (or became non-finite).
+            The next RK4 step would leave Ω (or give a non-finite state).
         truncated : bool
             The horizon was reached.
         info : dict
             The deadline metrics after the step, with the signals at its start.
         """
         if self._left:
-            raise RuntimeError("the episode has terminated (the state left Ω); call reset()")
-        u = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -self.u_bar, self.u_bar)
-        if u.shape != self.u_bar.shape:
-            raise ValueError(f"action has shape {u.shape}; expected {self.u_bar.shape}")
+            raise RuntimeError(
+                "the episode has terminated (the next step would leave Ω); call reset()"
+            )
+        raw = np.asarray(action, dtype=np.float64).reshape(-1)
+        if raw.shape != self.u_bar.shape:
+            raise ValueError(f"action has shape {raw.shape}; expected {self.u_bar.shape}")
+        if not np.all(np.isfinite(raw)):
+            raise ValueError(f"action = {raw.tolist()}; allowed: finite torques (N·m)")
+        u = np.clip(raw, -self.u_bar, self.u_bar)
         x, reward, left, taken, a, d = self._step(self._x, u, self._n)
         self._x = np.array(x, dtype=np.float64)
         self._t = (self._n * self.substeps + int(taken)) * self.dt

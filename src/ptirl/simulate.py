@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -76,14 +76,210 @@ class Trajectory:
         return np.linalg.norm(self.x, axis=1)
 
 
-def _rk4(
-    rhs: Callable[[jnp.ndarray, jnp.ndarray], jnp.ndarray], t: jnp.ndarray, x: jnp.ndarray, h: float
+def plant_rhs(
+    plant: ControlAffinePlant,
+    u: jnp.ndarray,
+    *,
+    attack: Signal | None = None,
+    disturbance: Signal | None = None,
+) -> Callable[[Any, jnp.ndarray], jnp.ndarray]:
+    """``(t, x) ↦ f(x) + g(x)(u + a(t)) + k(x) d(t)`` with the input ``u`` held.
+
+    A signal given as ``None`` is absent: its term is left out (not added as zeros), so an
+    input-only loop evaluates ``f(x) + g(x) u``.
+    """
+
+    def rhs(tau: Any, z: jnp.ndarray) -> jnp.ndarray:
+        v = u if attack is None else u + attack(tau)
+        out = plant.drift(z) + plant.input_map(z) @ v
+        if disturbance is not None:
+            out = out + plant.disturbance_map(z) @ disturbance(tau)
+        return out
+
+    return rhs
+
+
+def rk4_step(
+    plant: ControlAffinePlant,
+    t: jnp.ndarray | float,
+    x: jnp.ndarray,
+    u: jnp.ndarray,
+    h: float | jnp.ndarray,
+    *,
+    attack: Signal | None = None,
+    disturbance: Signal | None = None,
 ) -> jnp.ndarray:
+    """One classical RK4 step of length ``h`` of ``ẋ = f(x) + g(x)(u + a) + k(x)d`` from ``x``
+    at time ``t``, the input ``u`` held (zero-order hold), the signals evaluated at the stage
+    times ``t``, ``t + h/2``, ``t + h`` (:func:`plant_rhs`; ``None``: no such signal).
+
+    The one integration step of ptirl: the simulator, the batched sweep, the protocol's and
+    the references' closed loops, the Koopman data and the Gymnasium env all take it.
+    """
+    rhs = plant_rhs(plant, u, attack=attack, disturbance=disturbance)
     k1 = rhs(t, x)
     k2 = rhs(t + 0.5 * h, x + 0.5 * h * k1)
     k3 = rhs(t + 0.5 * h, x + 0.5 * h * k2)
     k4 = rhs(t + h, x + h * k3)
     return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+class Sample(NamedTuple):
+    """One sample interval of :func:`closed_loop`, as a recorder sees it.
+
+    ``j``: the sample index (counted from ``start``); ``t``: the time at its start; ``x`` and
+    ``state``: the plant and controller states there; ``u``: the input held over the
+    interval; ``out``: the control law's outputs at ``t`` (``None`` for a policy);
+    ``x_next`` and ``state_next``: the plant state after the interval and the controller
+    state after the law's update.
+    """
+
+    j: jnp.ndarray
+    t: jnp.ndarray
+    x: jnp.ndarray
+    state: Any
+    u: jnp.ndarray
+    out: Any
+    x_next: jnp.ndarray
+    state_next: Any
+
+
+#: ``law(state, t, x, inp) -> (state, u, out)``: a control law of :func:`closed_loop`.
+#: ``inp`` is the sample's row of ``inputs`` (``None`` when there are none).
+ControlLaw = Callable[[Any, jnp.ndarray, jnp.ndarray, Any], tuple[Any, jnp.ndarray, Any]]
+
+
+def controller_law(controller: IRLController) -> ControlLaw:
+    """The learning controller as a control law: ``controller.step`` at every sample; ``out``
+    is its :class:`ptirl.learner.controller.ControllerOutput`."""
+
+    def law(state: Any, t: jnp.ndarray, x: jnp.ndarray, inp: Any) -> tuple[Any, Any, Any]:
+        del inp
+        state, out = controller.step(state, t, x)
+        return state, out.u, out
+
+    return law
+
+
+def policy_law(policy: Callable[[jnp.ndarray], jnp.ndarray]) -> ControlLaw:
+    """A static state feedback ``u = policy(x)`` as a control law (no state, ``out = None``)."""
+
+    def law(state: Any, t: jnp.ndarray, x: jnp.ndarray, inp: Any) -> tuple[Any, Any, Any]:
+        del t, inp
+        return state, policy(x), None
+
+    return law
+
+
+def held_input(u: jnp.ndarray) -> ControlLaw:
+    """The constant input ``u`` at every sample (open loop)."""
+
+    def law(state: Any, t: jnp.ndarray, x: jnp.ndarray, inp: Any) -> tuple[Any, Any, Any]:
+        del t, x, inp
+        return state, u, None
+
+    return law
+
+
+def input_sequence(state: Any, t: jnp.ndarray, x: jnp.ndarray, inp: Any) -> tuple[Any, Any, Any]:
+    """Open loop: the input of a sample is its row of :func:`closed_loop`'s ``inputs``."""
+    del t, x
+    return state, inp, None
+
+
+class LoopResult(NamedTuple):
+    """What :func:`closed_loop` returns: the final plant state ``x``, clock ``t`` (the
+    ``"sum"`` clock's value after the last sample; ``t0`` for the ``"index"`` clock),
+    controller ``state``, ``monitor`` state, and the ``records`` stacked over the samples."""
+
+    x: jnp.ndarray
+    t: jnp.ndarray
+    state: Any
+    monitor: Any
+    records: Any
+
+
+#: ``monitor(m, sample) -> (m, x_next, state_next, record)``: a recorder with a state of its
+#: own that may also replace the states carried to the next sample (e.g. freeze a failed run).
+Monitor = Callable[[Any, Sample], tuple[Any, jnp.ndarray, Any, Any]]
+
+
+def closed_loop(
+    plant: ControlAffinePlant,
+    law: ControlLaw,
+    x0: Any,
+    state0: Any = (),
+    *,
+    dt: float,
+    n_samples: int,
+    attack: Signal | None = None,
+    disturbance: Signal | None = None,
+    substeps: int = 1,
+    inputs: Any = None,
+    start: Any = 0,
+    t0: Any = 0.0,
+    clock: Literal["index", "sum"] = "index",
+    record: Callable[[Sample], Any] | None = None,
+    monitor: Monitor | None = None,
+    monitor0: Any = (),
+) -> LoopResult:
+    """The sampled closed loop of ptirl, one ``lax.scan`` (traceable: jit, vmap, grad).
+
+    At each of ``n_samples`` samples ``j`` with time ``t_j`` the control law gives the input
+    ``u_j`` (``law(state, t_j, x_j, inputs[j])``), which is held over ``[t_j, t_j + dt)``
+    while the plant takes ``substeps`` :func:`rk4_step` steps of ``dt / substeps`` (stage
+    times ``t_j + i·dt/substeps + …``) under ``attack`` and ``disturbance``.
+
+    Clocks (both named options, as each caller has always counted time):
+
+    * ``"index"`` (default): ``t_j = (start + j)·dt``, exact at every sample;
+    * ``"sum"``: ``t_0 = t0``, ``t_{j+1} = t_j + dt`` (the running sum the references' and
+      the protocol's differentiable loops use).
+
+    ``record(sample) -> rec`` stacks one record per sample; ``monitor`` (instead of
+    ``record``) also carries a state from ``monitor0`` and chooses the states carried on.
+    Without either, nothing is recorded (``records = None``).
+    """
+    if record is not None and monitor is not None:
+        raise ValueError("closed_loop takes record or monitor, not both")
+    if clock not in ("index", "sum"):
+        raise ValueError(f"clock = {clock!r}; allowed: 'index' or 'sum'")
+    if monitor is None:
+
+        def monitor(m: Any, s: Sample) -> tuple[Any, jnp.ndarray, Any, Any]:
+            return m, s.x_next, s.state_next, None if record is None else record(s)
+
+    h = dt if substeps == 1 else dt / substeps
+
+    def advance(t: jnp.ndarray, x: jnp.ndarray, u: jnp.ndarray) -> jnp.ndarray:
+        if substeps == 1:
+            return rk4_step(plant, t, x, u, h, attack=attack, disturbance=disturbance)
+
+        def sub(i: jnp.ndarray, z: jnp.ndarray) -> jnp.ndarray:
+            return rk4_step(plant, t + i * h, z, u, h, attack=attack, disturbance=disturbance)
+
+        return jax.lax.fori_loop(0, substeps, sub, x)
+
+    def body(carry: tuple[Any, Any, Any, Any], xs: tuple[Any, Any]) -> Any:
+        x, t_sum, state, m = carry
+        j, inp = xs
+        t = t_sum if clock == "sum" else j * dt
+        state_next, u, out = law(state, t, x, inp)
+        x_next = advance(t, x, u)
+        m, x_carry, state_carry, rec = monitor(
+            m, Sample(j, t, x, state, u, out, x_next, state_next)
+        )
+        t_carry = t_sum + dt if clock == "sum" else t_sum
+        return (x_carry, t_carry, state_carry, m), rec
+
+    index = (
+        jnp.arange(n_samples)
+        if isinstance(start, int) and start == 0
+        else start + jnp.arange(n_samples)
+    )
+    x_start = jnp.asarray(x0, dtype=jnp.float64)
+    (x, t, state, m), recs = jax.lax.scan(body, (x_start, t0, state0, monitor0), (index, inputs))
+    return LoopResult(x, t, state, m, recs)
 
 
 def make_simulator(
@@ -101,42 +297,37 @@ def make_simulator(
     """
     h = check_positive("dt", controller.dt)
 
-    def loop(x0: jnp.ndarray, state0: ControllerState) -> tuple[ControllerState, StepRecord]:
-        def body(carry: tuple[jnp.ndarray, ControllerState], j: jnp.ndarray) -> Any:
-            x, cstate = carry
-            t = j * h
-            cstate, out = controller.step(cstate, t, x)
-            u = out.u
-
-            def rhs(tau: jnp.ndarray, z: jnp.ndarray) -> jnp.ndarray:
-                return (
-                    plant.drift(z)
-                    + plant.input_map(z) @ (u + attack(tau))
-                    + plant.disturbance_map(z) @ disturbance(tau)
-                )
-
-            x_next = _rk4(rhs, t, x, h)
-            rec = StepRecord(
-                x=x,
-                u=u,
-                u_learned=out.u_learned,
-                a=attack(t),
-                d=disturbance(t),
-                weights=cstate.weights,
-                residual=out.residual,
-                sigma_min=out.sigma_min,
-                cond=out.cond,
-                cost_rate=out.cost_rate,
-                omega=out.omega,
-                target=out.target,
-                window_valid=out.window_valid,
-            )
-            return (x_next, cstate), rec
-
-        (_, final), recs = jax.lax.scan(
-            body, (jnp.asarray(x0, dtype=jnp.float64), state0), jnp.arange(n_steps + 1)
+    def record(s: Sample) -> StepRecord:
+        out = s.out
+        return StepRecord(
+            x=s.x,
+            u=s.u,
+            u_learned=out.u_learned,
+            a=attack(s.t),
+            d=disturbance(s.t),
+            weights=s.state_next.weights,
+            residual=out.residual,
+            sigma_min=out.sigma_min,
+            cond=out.cond,
+            cost_rate=out.cost_rate,
+            omega=out.omega,
+            target=out.target,
+            window_valid=out.window_valid,
         )
-        return final, recs
+
+    def loop(x0: jnp.ndarray, state0: ControllerState) -> tuple[ControllerState, StepRecord]:
+        res = closed_loop(
+            plant,
+            controller_law(controller),
+            x0,
+            state0,
+            dt=h,
+            n_samples=n_steps + 1,
+            attack=attack,
+            disturbance=disturbance,
+            record=record,
+        )
+        return res.state, res.records
 
     return jax.jit(loop)
 

@@ -8,30 +8,21 @@ the attack and the disturbance (:func:`multisine`: the operations of
 arrays), ``λx``, the critic gain and ``ū``; so runs at different deadlines, whose gains
 differ, share one compiled program. Each run keeps only what the statistics need.
 
-Batched critic step. Under a plain ``vmap`` the critic's damped-Newton ``while_loop`` runs
-every lane until the slowest lane of the batch is done, and a lane in its last iteration can
-halve its line-search step up to the cap of 50 (its Armijo test fails by rounding). One step
-of the paper's critic takes 3.5 Newton iterations on average but up to 40, so a plain
-``vmap`` over 64 runs was slower per run than 64 single runs. :func:`batched_prox_step` is
-the ``vmap`` rule of the critic step (``jax.custom_batching.custom_vmap``). Lane by lane it
-does what :func:`ptirl.learner.critic.prox_step` does (same Newton direction, same Armijo
-halving, same stopping test), but
+The critic step of a batch is :func:`ptirl.learner.prox.batchable_prox_step`: the single
+run's :func:`ptirl.learner.prox.prox_step`, with the batched Newton solver
+:func:`ptirl.learner.prox.batched_prox_step` as its ``vmap`` rule (the replay stack of a
+data-bank sweep enters it once, shared by every lane). Agreement with ``simulate``: the
+states to about 1e-9 relative; the weights and inputs to about 1e-7 (the Newton solve stops
+at a 1e-12 step tolerance and its Armijo accept/reject decisions are discontinuous in
+rounding, so two float implementations stop at slightly different iterates;
+tests/test_sweep.py).
 
-* the batch iterates while more than half of its lanes are running; the rest are gathered
-  into a batch of half the size, recursively; line searches are finished the same way;
-* the replay stack, the same in every lane of a data-bank sweep, enters as one matrix, so
-  residuals, gradients and (packed, symmetric) Hessians are matrix products over the batch;
-* half-integer powers of the loss use ``sqrt`` (a float64 ``pow`` is a scalar library call).
-
-A single (unbatched) run calls ``prox_step`` itself. Agreement with ``simulate``: the states
-to about 1e-9 relative; the weights and inputs to about 1e-7 (the Newton solve stops at a
-1e-12 step tolerance and its Armijo accept/reject decisions are discontinuous in rounding,
-so two float implementations stop at slightly different iterates; tests/test_sweep.py).
+The loop is :func:`ptirl.simulate.closed_loop` with a monitor that keeps the statistics and
+freezes a run at its last good sample once it fails.
 """
 
 from __future__ import annotations
 
-import functools
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
@@ -43,23 +34,21 @@ import ptirl._jax  # noqa: F401  (float64)
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.custom_batching import custom_vmap
 from pydantic import BaseModel, ConfigDict, Field
 
 from ptirl.experiments import runner as R
 from ptirl.experiments.scenario import Scenario
 from ptirl.learner import IRLController, ReplayStack
 from ptirl.learner.critic import (
-    _E_FLOOR,
     CriticLaw,
     FixedTimeCritic,
     GradientCritic,
     PredefinedTimeCritic,
-    prox_step,
 )
+from ptirl.learner.prox import batchable_prox_step, batched_prox_step
 from ptirl.plants.base import ControlAffinePlant
 from ptirl.signals import DecayingMultiSine, MultiSineProbe, PaperAttack, PaperDisturbance
-from ptirl.simulate import _rk4
+from ptirl.simulate import Sample, closed_loop, controller_law
 
 __all__ = [
     "FAIL_KINDS",
@@ -151,285 +140,6 @@ class DataInputs(NamedTuple):
     filled: Any  # (k,)
 
 
-# --------------------------------------------------------------------------- batched critic
-
-
-#: Lanes still searching (Armijo) are gathered once at most ``B // GROUP_DIVISOR`` are.
-GROUP_DIVISOR = 8
-#: The Newton iterations stop halving the batch below this size (each level is code to
-#: compile; a handful of lanes costs little more than one).
-_SMALLEST_GROUP = 4
-
-
-def _power(x: Any, p: float) -> Any:
-    """``x**p`` for ``x ≥ 0``; half-integer ``p`` through ``sqrt`` and products.
-
-    XLA evaluates a float64 ``pow`` with a scalar library call, which is most of the cost of
-    a critic step; ``sqrt`` and products vectorise. The value differs from ``pow`` by a few
-    ulp at most.
-    """
-    twice = 2.0 * p
-    if twice != round(twice) or abs(p) > 8:
-        return x**p
-    n = round(twice)
-    whole, half = divmod(abs(n), 2)
-    out = jax.lax.integer_pow(x, whole) if whole else None
-    if half:
-        root = jnp.sqrt(x)
-        out = root if out is None else out * root
-    if out is None:
-        return jnp.ones_like(x)
-    return 1.0 / out if n < 0 else out
-
-
-def _loss_terms_fast(e: Any, exponents: tuple[float, ...]) -> tuple[Any, Any, Any]:
-    """``ptirl.learner.critic._loss_terms`` with :func:`_power` for the powers."""
-    abs_e = jnp.abs(e)
-    val = sum(_power(abs_e, q + 1.0) / (q + 1.0) for q in exponents)
-    grad = sum(jnp.sign(e) * _power(abs_e, q) for q in exponents)
-    safe = jnp.maximum(abs_e, _E_FLOOR)
-    curv = sum(q * _power(safe, q - 1.0) for q in exponents)
-    return val, grad, curv
-
-
-class _Lanes(NamedTuple):
-    """Per-lane constants of one prox problem (leading lane axis)."""
-
-    weights: Any  # (B, N) W⁻
-    omega: Any  # (B, M, N) all rows, or (B, N): the online row only (shared stack)
-    target: Any  # (B, M)
-    w_mask: Any  # (B, M)
-    inv_step: Any  # (B,)
-
-
-def _lane_algebra(
-    lanes: _Lanes, shared: tuple[Any, Any] | None
-) -> tuple[Callable[[Any], Any], Callable[[Any], Any], Callable[[Any], Any]]:
-    """``e(w)``, ``Ωᵀv`` and ``Ωᵀ diag(c) Ω`` for every lane.
-
-    ``shared = (Ω_s, P)``: the first ``k`` rows (the replay stack, the same in every lane)
-    and the upper triangles of their outer products ``P_i = ω_i ω_iᵀ``, ``(k, N(N+1)/2)``;
-    the lanes then differ only by the online row, and the three operations are matrix
-    products over the whole batch (``(B, k) @ (k, N(N+1)/2)`` for the Hessians) instead
-    of B small products.
-    """
-    if shared is None:
-        om = lanes.omega
-        return (
-            lambda w: jnp.einsum("bmn,bn->bm", om, w),
-            lambda v: jnp.einsum("bmn,bm->bn", om, v),
-            lambda c: jnp.einsum("bmn,bmk->bnk", om * c[..., None], om),
-        )
-    stack, outer = shared
-    row = lanes.omega
-    n = row.shape[-1]
-    upper = np.triu_indices(n)
-    # entry (a, b) of a symmetric n×n matrix in the packed upper triangle
-    packed = np.zeros((n, n), dtype=int)
-    packed[upper] = np.arange(len(upper[0]))
-    packed = np.maximum(packed, packed.T)
-
-    def resid(w: Any) -> Any:
-        return jnp.concatenate([w @ stack.T, jnp.sum(row * w, axis=-1, keepdims=True)], axis=-1)
-
-    def transpose(v: Any) -> Any:
-        return v[:, :-1] @ stack + v[:, -1:] * row
-
-    def gram(c: Any) -> Any:
-        head = (c[:, :-1] @ outer)[:, packed]  # the Gram matrix is symmetric: half the work
-        return head + c[:, -1, None, None] * row[:, :, None] * row[:, None, :]
-
-    return resid, transpose, gram
-
-
-def _newton_lanes(
-    state: tuple[Any, Any, Any],
-    lanes: _Lanes,
-    shared: tuple[Any, Any] | None,
-    exponents: tuple[float, ...],
-    *,
-    max_iter: int,
-    xtol: float,
-    keep_above: int = 0,
-) -> tuple[Any, Any, Any]:
-    """Damped-Newton iterations of ``prox_step`` on a batch of lanes, each lane exactly as
-    ``prox_step`` iterates it. Stops when at most ``keep_above`` lanes are still running.
-    ``state = (w, it, done)`` with a leading lane axis."""
-    weights = lanes.weights
-    eye = jnp.eye(weights.shape[-1], dtype=weights.dtype)
-    size = weights.shape[0]
-    ls_group = max(1, size // GROUP_DIVISOR)
-
-    def objective_of(ln: _Lanes, w: Any, val: Any) -> Any:
-        return jnp.sum(ln.w_mask * val, axis=-1) + 0.5 * ln.inv_step * jnp.sum(
-            (w - ln.weights) ** 2, axis=-1
-        )
-
-    def objective(ln: _Lanes, w: Any) -> Any:
-        prod = _lane_algebra(ln, shared)[0]
-        val, _, _ = _loss_terms_fast(prod(w) + ln.target, exponents)
-        return objective_of(ln, w, val)
-
-    def running(s: tuple[Any, Any, Any]) -> Any:
-        _, it, done = s
-        return (~done) & (it < max_iter)
-
-    def too_long(ln: _Lanes, w: Any, d: Any, f0: Any, slope: Any, t: Any, n: Any) -> Any:
-        """The Armijo test of ``prox_step`` fails (and fewer than 50 halvings so far)."""
-        return (objective(ln, w - t[:, None] * d) > f0 - 1e-4 * t * slope) & (n < 50)
-
-    def line_search(ln: _Lanes, args: tuple[Any, ...], ls: Any, above: int) -> Any:
-        """Halve ``t`` of the lanes still searching until at most ``above`` of them are."""
-
-        def ls_body(c: tuple[Any, Any, Any]) -> tuple[Any, Any, Any]:
-            t, n, act = c
-            t = jnp.where(act, 0.5 * t, t)
-            n = jnp.where(act, n + 1, n)
-            w, d, f0, slope = args
-            return t, n, act & too_long(ln, w, d, f0, slope, t, n)
-
-        return jax.lax.while_loop(lambda c: jnp.sum(c[2]) > above, ls_body, ls)
-
-    def body(s: tuple[Any, Any, Any]) -> tuple[Any, Any, Any]:
-        w, it, done = s
-        active = running(s)
-        prod, transpose, gram = _lane_algebra(lanes, shared)
-        val, g_e, c_e = _loss_terms_fast(prod(w) + lanes.target, exponents)
-        grad = transpose(lanes.w_mask * g_e) + lanes.inv_step[:, None] * (w - weights)
-        hess = gram(lanes.w_mask * c_e) + lanes.inv_step[:, None, None] * eye
-        d = jax.vmap(lambda a, b: jax.scipy.linalg.solve(a, b, assume_a="pos"))(hess, grad)
-        f0 = objective_of(lanes, w, val)
-        slope = jnp.sum(grad * d, axis=-1)
-        t0 = jnp.ones_like(f0)
-        n0 = jnp.zeros(f0.shape, dtype=it.dtype)
-        # the whole batch while many lanes search; the last few (a converged lane can halve
-        # 50 times: its Armijo test fails by rounding) finish gathered
-        args = (w, d, f0, slope)
-        act0 = active & too_long(lanes, w, d, f0, slope, t0, n0)
-        gather = ls_group < size
-        t, n, act = line_search(lanes, args, (t0, n0, act0), ls_group if gather else 0)
-        if gather:
-            (sel,) = jnp.nonzero(act, size=ls_group, fill_value=size)
-            valid = sel < size
-            take = jnp.minimum(sel, size - 1)
-            pick = functools.partial(jax.tree.map, lambda a: a[take])
-            t_s, _, _ = line_search(
-                pick(lanes), pick(args), (t[take], n[take], act[take] & valid), 0
-            )
-            t = t.at[jnp.where(valid, sel, size)].set(t_s, mode="drop")
-        step = t[:, None] * d
-        w_new = w - step
-        done_new = jnp.max(jnp.abs(step), axis=-1) <= xtol * (
-            1.0 + jnp.max(jnp.abs(w_new), axis=-1)
-        )
-        return (
-            jnp.where(active[:, None], w_new, w),
-            jnp.where(active, it + 1, it),
-            jnp.where(active, done_new, done),
-        )
-
-    return jax.lax.while_loop(lambda s: jnp.sum(running(s)) > keep_above, body, state)
-
-
-def batched_prox_step(
-    weights: Any,
-    omega: Any,
-    target: Any,
-    mask: Any,
-    step: Any,
-    exponents: tuple[float, ...],
-    *,
-    stack: Any = None,
-    max_iter: int = 40,
-    xtol: float = 1e-12,
-) -> Any:
-    """:func:`ptirl.learner.critic.prox_step` for a batch (leading axis of every argument).
-
-    Lane ``b`` goes through the iterates ``prox_step`` computes for it (up to the rounding
-    of the batched products and of :func:`_power`). The whole batch iterates while more
-    than half of the lanes are running; those left are gathered into a batch of half the
-    size, and so on (:func:`_halving`).
-
-    ``stack``: the ``(k, N)`` rows shared by every lane; then ``omega`` is ``(B, N)``, the
-    online row of each lane (the problem's rows are ``stack`` followed by it).
-    """
-    shared = None
-    if stack is not None:
-        upper = np.triu_indices(stack.shape[1])
-        shared = (stack, stack[:, upper[0]] * stack[:, upper[1]])
-    lanes = _Lanes(weights, omega, target, mask.astype(weights.dtype), 1.0 / step)
-    size = weights.shape[0]
-    state = (weights, jnp.zeros(size, dtype=jnp.int32), jnp.zeros(size, dtype=bool))
-    return _halving(state, lanes, shared, exponents, max_iter=max_iter, xtol=xtol)[0]
-
-
-def _halving(
-    state: tuple[Any, Any, Any],
-    lanes: _Lanes,
-    shared: tuple[Any, Any] | None,
-    exponents: tuple[float, ...],
-    **kw: Any,
-) -> tuple[Any, Any, Any]:
-    """Iterate all lanes while more than half run, then finish the rest (at most half)
-    gathered into a batch of half the size, recursively: every iteration keeps at least
-    half of its lanes busy."""
-    size = state[0].shape[0]
-    half = size // 2
-    if half < _SMALLEST_GROUP:
-        return _newton_lanes(state, lanes, shared, exponents, **kw)
-    state = _newton_lanes(state, lanes, shared, exponents, keep_above=half, **kw)
-    _, it, done = state
-    (sel,) = jnp.nonzero((~done) & (it < kw["max_iter"]), size=half, fill_value=size)
-    valid = sel < size
-    take = jnp.minimum(sel, size - 1)
-    w_s, it_s, done_s = (a[take] for a in state)
-    # padding lanes count as done, so they neither iterate nor hold the loops
-    sub = _halving(
-        (w_s, it_s, done_s | ~valid),
-        jax.tree.map(lambda a: a[take], lanes),
-        shared,
-        exponents,
-        **kw,
-    )
-    idx = jnp.where(valid, sel, size)  # out of range: dropped
-    w_n, it_n, done_n = (a.at[idx].set(b, mode="drop") for a, b in zip(state, sub, strict=True))
-    return w_n, it_n, done_n
-
-
-@functools.cache
-def _prox_with_batching(exponents: tuple[float, ...]) -> Callable[..., Any]:
-    """``prox_step`` for one lane, :func:`batched_prox_step` as its ``vmap`` rule.
-
-    Arguments ``(weights, stack, online, target, mask, step)``: the rows of the problem
-    are ``stack`` (k, N) followed by ``online`` (N,).
-    """
-
-    @custom_vmap
-    def prox(weights: Any, stack: Any, online: Any, target: Any, mask: Any, step: Any) -> Any:
-        omega = jnp.concatenate([stack, online[None]])
-        return prox_step(weights, omega, target, mask, step, exponents)
-
-    @prox.def_vmap
-    def _rule(axis_size: int, in_batched: Sequence[Any], *args: Any) -> tuple[Any, bool]:
-        def full(a: Any, batched: Any) -> Any:
-            return a if batched else jnp.broadcast_to(a, (axis_size, *jnp.shape(a)))
-
-        weights, stack, online, target, mask, step = (
-            full(a, b) for a, b in zip(args, in_batched, strict=True)
-        )
-        if not in_batched[1]:
-            shared_stack = args[1]
-            out = batched_prox_step(
-                weights, online, target, mask, step, exponents, stack=shared_stack
-            )
-        else:
-            omega = jnp.concatenate([stack, online[:, None]], axis=1)
-            out = batched_prox_step(weights, omega, target, mask, step, exponents)
-        return out, True
-
-    return prox
-
-
 @dataclass(frozen=True)
 class _BatchCritic(CriticLaw):
     """A critic law with a traced gain whose step batches well (see the module docstring).
@@ -452,7 +162,7 @@ class _BatchCritic(CriticLaw):
         """One implicit step (``CriticLaw.step``), with the batched rule under ``vmap``."""
         k = omega.shape[0] - 1
         stack = omega[:k] if self.stack is None else self.stack
-        return _prox_with_batching(self.powers)(
+        return batchable_prox_step(self.powers)(
             weights, stack, omega[k], target, mask, self.gain * dt
         )
 
@@ -591,20 +301,10 @@ class BatchSimulator:
         def select(c: Any, a: Any, b: Any) -> Any:
             return jax.tree.map(lambda u, v: jnp.where(c, u, v), a, b)
 
-        def body(carry: Any, j: Any) -> Any:
-            x, cs, hold, failed, st = carry
-            t = j * h
-            cs_new, out = ctrl.step(cs, t, x)
-            u = out.u
-
-            def rhs(tau: Any, z: Any) -> Any:
-                return (
-                    plant.drift(z)
-                    + plant.input_map(z) @ (u + attack(tau))
-                    + plant.disturbance_map(z) @ disturbance(tau)
-                )
-
-            x_next = _rk4(rhs, t, x, h)
+        def watch(m: Any, s: Sample) -> Any:
+            """Statistics of the sample; a failed run repeats its latest good step."""
+            hold, failed, st = m
+            j, x, cs, u, out, x_next, cs_new = s.j, s.x, s.state, s.u, s.out, s.x_next, s.state_next
             norm = jnp.linalg.norm(x)
             finite = jnp.all(jnp.isfinite(x)) & jnp.all(jnp.isfinite(cs_new.weights))
             bad = ~finite | (norm > radius)
@@ -649,11 +349,22 @@ class BatchSimulator:
                 if cfg.keep_trajectories
                 else None
             )
-            return (nxt_x, nxt_cs, hold, failed, st), rec
+            return (hold, failed, st), nxt_x, nxt_cs, rec
 
         x0 = jnp.asarray(run.x0, dtype=jnp.float64)
-        carry0 = (x0, state0, (x0, state0), jnp.asarray(False), stats0)
-        (_, cs_end, _, _, st), recs = jax.lax.scan(body, carry0, jnp.arange(n_steps + 1))
+        res = closed_loop(
+            plant,
+            controller_law(ctrl),
+            x0,
+            state0,
+            dt=h,
+            n_samples=n_steps + 1,
+            attack=attack,
+            disturbance=disturbance,
+            monitor=watch,
+            monitor0=((x0, state0), jnp.asarray(False), stats0),
+        )
+        cs_end, (_, _, st), recs = res.state, res.monitor, res.records
         e = cs_end.stack.omega @ st["weights_final"] + cs_end.stack.target
         filled = cs_end.stack.filled
         count = jnp.maximum(jnp.sum(filled), 1)

@@ -33,7 +33,8 @@ from ptirl.game import Game, control_penalty, saddle_policies, state_penalty
 from ptirl.learner import IRLController, ReplayStack, select_informative
 from ptirl.learner.critic import CriticLaw
 from ptirl.plants.base import ControlAffinePlant
-from ptirl.simulate import _rk4, make_simulator
+from ptirl.signals import ZeroSignal
+from ptirl.simulate import Sample, closed_loop, make_simulator
 
 
 def sample_ball(n: int, dim: int, radius: float, rng: np.random.Generator) -> np.ndarray:
@@ -44,10 +45,6 @@ def sample_ball(n: int, dim: int, radius: float, rng: np.random.Generator) -> np
     z /= np.linalg.norm(z, axis=1, keepdims=True)
     r = radius * rng.uniform(size=(n, 1)) ** (1.0 / dim)
     return z * r
-
-
-def _zero(dim: int) -> Callable[[jnp.ndarray], jnp.ndarray]:
-    return lambda t: jnp.zeros((dim,))
 
 
 # Compiled bank programs, keyed by the identity of (plant, controller): the weights and the
@@ -71,8 +68,8 @@ def _bank_program(
     run = make_simulator(
         plant,
         frozen,
-        attack=_zero(plant.n_input),
-        disturbance=_zero(plant.n_disturbance),
+        attack=ZeroSignal(plant.n_input),
+        disturbance=ZeroSignal(plant.n_disturbance),
         n_steps=frozen.window_steps,
     )
 
@@ -256,20 +253,31 @@ def closed_loop_program(
         grad_v = basis.jacobian(x).T @ w
         return saddle_policies(grad_v, plant.input_map(x), plant.disturbance_map(x), game).u
 
-    def closed_loop(w: jax.Array, x0: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-        def step(carry: tuple[jax.Array, jax.Array], _: Any) -> Any:
-            x, t = carry
-            u = policy(w, x)
-            rate = state_penalty(x, game) + control_penalty(u, game)
-            x_new = _rk4(
-                lambda tau, z: plant.dynamics(z, u, attack(tau), disturbance(tau)), t, x, dt
-            )
-            return (x_new, t + dt), (x_new, u, rate)
+    def record(s: Sample) -> tuple[jax.Array, jax.Array, jax.Array]:
+        return s.x_next, s.u, s.out
 
-        _, (xs, us, rates) = jax.lax.scan(step, (x0, jnp.zeros(())), None, length=n_steps)
+    def loop(w: jax.Array, x0: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        def law(state: Any, t: jax.Array, x: jax.Array, inp: Any) -> tuple[Any, jax.Array, Any]:
+            # the running cost with the input, before the step (the order of a gradient's sums)
+            u = policy(w, x)
+            return state, u, state_penalty(x, game) + control_penalty(u, game)
+
+        res = closed_loop(
+            plant,
+            law,
+            x0,
+            dt=dt,
+            n_samples=n_steps,
+            attack=attack,
+            disturbance=disturbance,
+            t0=jnp.zeros(()),
+            clock="sum",
+            record=record,
+        )
+        xs, us, rates = res.records
         return jnp.concatenate([x0[None], xs]), us, jnp.sum(rates) * dt
 
-    return n_steps, closed_loop
+    return n_steps, loop
 
 
 def deadline_sample(deadline: float, dt: float) -> int:
@@ -307,7 +315,7 @@ def closed_loop_costs(
     if not (math.isfinite(beta) and beta >= 0.0):
         raise ValueError(f"deadline_weight = {deadline_weight!r}; allowed: finite and >= 0")
     n_steps, closed_loop = closed_loop_program(
-        plant, basis, game, _zero(plant.n_input), _zero(plant.n_disturbance), horizon, dt
+        plant, basis, game, ZeroSignal(plant.n_input), ZeroSignal(plant.n_disturbance), horizon, dt
     )
     X0 = start_states(x0s, plant.n_state)
     k0 = n_steps + 1

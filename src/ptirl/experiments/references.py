@@ -28,10 +28,11 @@ L-BFGS-B. The problems are non-convex; L-BFGS-B finds a local optimum, which is 
 bound* on the best achievable ``‖x(T_p)‖`` (and on ``J*``): enough to show that a claim is
 reachable, never that it is not.
 
-The closed loops are RK4 scans with the simulator's step (not :func:`ptirl.simulate.simulate`),
-because they must be differentiable end to end and carry no learner state; the policy
-reference uses :func:`ptirl.experiments.protocol.closed_loop_program`, which holds the input
-over each step of ``dt`` like the simulator does.
+The closed loops are :func:`ptirl.simulate.closed_loop` (the simulator's loop and RK4 step)
+with a held input or a static policy, because they must be differentiable end to end and
+carry no learner state; the policy reference uses
+:func:`ptirl.experiments.protocol.closed_loop_program`, which holds the input over each step
+of ``dt`` like the simulator does.
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ from ptirl._checks import check_int, check_positive
 from ptirl.experiments.protocol import closed_loop_program, sample_ball, start_states
 from ptirl.game import Game, control_penalty, state_penalty
 from ptirl.plants.base import ControlAffinePlant
-from ptirl.simulate import _rk4  # the simulator's RK4 step, as in experiments.batch
+from ptirl.simulate import Sample, closed_loop, held_input
 
 __all__ = [
     "BestPolicy",
@@ -110,7 +111,7 @@ class OptimalInput(_Path):
     wall_time_s: float
 
 
-def _rk4_program(
+def _open_loop_program(
     plant: ControlAffinePlant,
     attack: Callable[[Any], jax.Array],
     disturbance: Callable[[Any], jax.Array],
@@ -123,22 +124,30 @@ def _rk4_program(
     """``(x0, v) -> (x on the RK4 grid, ∫ running dt)`` for ``u_k = ū tanh(v_k)``."""
     h = hold / substeps
 
-    def rhs(x: jax.Array, u: jax.Array, t: jax.Array) -> jax.Array:
-        return plant.dynamics(x, u, attack(t), disturbance(t))
-
     def cost_rate(x: jax.Array, u: jax.Array) -> jax.Array:
         return jnp.zeros(()) if running is None else running(x, u)
 
-    def sub(carry: tuple[jax.Array, jax.Array, jax.Array], u: jax.Array) -> Any:
-        x, t, acc = carry
-        x_new = _rk4(lambda tau, z: rhs(z, u, tau), t, x, h)
-        # trapezoidal rule for the running cost on the same grid
-        acc = acc + 0.5 * h * (cost_rate(x, u) + cost_rate(x_new, u))
-        return (x_new, t + h, acc), x_new
+    def trapezoid(acc: jax.Array, s: Sample) -> tuple[jax.Array, jax.Array, Any, jax.Array]:
+        # trapezoidal rule for the running cost on the RK4 grid
+        acc = acc + 0.5 * h * (cost_rate(s.x, s.u) + cost_rate(s.x_next, s.u))
+        return acc, s.x_next, s.state_next, s.x_next
 
     def per_hold(carry: tuple[jax.Array, jax.Array, jax.Array], v: jax.Array) -> Any:
-        u = u_bar * jnp.tanh(v)
-        return jax.lax.scan(lambda c, _: sub(c, u), carry, None, length=substeps)
+        x, t, acc = carry
+        res = closed_loop(
+            plant,
+            held_input(u_bar * jnp.tanh(v)),
+            x,
+            dt=h,
+            n_samples=substeps,
+            attack=attack,
+            disturbance=disturbance,
+            t0=t,
+            clock="sum",
+            monitor=trapezoid,
+            monitor0=acc,
+        )
+        return (res.x, res.t, res.monitor), res.records
 
     def program(x0: jax.Array, v: jax.Array) -> tuple[jax.Array, jax.Array]:
         init = (x0, jnp.zeros(()), jnp.zeros(()))
@@ -197,7 +206,7 @@ def optimal_input(
         def running(x: jax.Array, u: jax.Array) -> jax.Array:
             return state_penalty(x, g) + control_penalty(u, g)
 
-    program = _rk4_program(plant, attack, disturbance, ub, n_holds, hold, substeps, running)
+    program = _open_loop_program(plant, attack, disturbance, ub, n_holds, hold, substeps, running)
 
     def loss(v: jax.Array) -> jax.Array:
         xs, acc = program(x0, v)

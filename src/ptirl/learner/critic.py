@@ -18,9 +18,10 @@ is the proximal step
 
     W⁺ = argmin_W  L(W) + ‖W − W⁻‖² / (2 α h),
 
-a strongly convex problem, solved here by damped Newton iterations with Armijo
-backtracking (plain Newton oscillates on ``|e|^{1.5}``). It is unconditionally stable for
-every ``α h`` and has no chatter: ``L(W⁺) ≤ L(W⁻)`` at every step.
+a strongly convex problem, solved by damped Newton iterations with Armijo backtracking
+(plain Newton oscillates on ``|e|^{1.5}``): :func:`ptirl.learner.prox.prox_step`, whose
+batched form :func:`ptirl.learner.prox.batched_prox_step` sits beside it. It is
+unconditionally stable for every ``α h`` and has no chatter: ``L(W⁺) ≤ L(W⁻)`` at every step.
 """
 
 from __future__ import annotations
@@ -29,88 +30,11 @@ import abc
 from dataclasses import dataclass
 from typing import Any
 
-import jax
 import jax.numpy as jnp
 
 import ptirl._jax  # noqa: F401  (float64)
 from ptirl._checks import check_positive, check_real
-
-# Curvature floor: |e|^{γ-1} is infinite at e = 0 for γ < 1; below this |e| the Hessian
-# under-estimates the curvature and the line search takes over.
-_E_FLOOR = 1e-12
-
-
-def _loss_terms(e: jnp.ndarray, exponents: tuple[float, ...]) -> tuple[Any, Any, Any]:
-    abs_e = jnp.abs(e)
-    val = sum(abs_e ** (q + 1.0) / (q + 1.0) for q in exponents)
-    grad = sum(jnp.sign(e) * abs_e**q for q in exponents)
-    safe = jnp.maximum(abs_e, _E_FLOOR)
-    curv = sum(q * safe ** (q - 1.0) for q in exponents)
-    return val, grad, curv
-
-
-def prox_step(
-    weights: jnp.ndarray,
-    omega: jnp.ndarray,
-    target: jnp.ndarray,
-    mask: jnp.ndarray,
-    step: float | jnp.ndarray,
-    exponents: tuple[float, ...],
-    *,
-    max_iter: int = 40,
-    xtol: float = 1e-12,
-) -> jnp.ndarray:
-    """One implicit step of ``Ẇ = −∇L`` with step ``step = α h``.
-
-    Minimises ``Σ_j mask_j Σ_q |ω_jᵀW + c_j|^{q+1}/(q+1) + ‖W − weights‖²/(2·step)``.
-
-    Parameters
-    ----------
-    weights : (N,) the current weights ``W⁻``.
-    omega, target, mask : (M, N), (M,), (M,) normalised regressors, targets and which rows
-        take part.
-    step : ``α h`` > 0.
-    exponents : residual powers: ``(γ1, γ2)`` for the two-power law, ``(1.0,)`` for the
-        quadratic loss (then one Newton iteration is exact).
-    """
-    w_mask = mask.astype(weights.dtype)
-    inv_step = 1.0 / step
-    eye = jnp.eye(weights.shape[0], dtype=weights.dtype)
-
-    def objective(w: jnp.ndarray) -> jnp.ndarray:
-        val, _, _ = _loss_terms(omega @ w + target, exponents)
-        return jnp.sum(w_mask * val) + 0.5 * inv_step * jnp.sum((w - weights) ** 2)
-
-    def newton(carry: tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]) -> Any:
-        w, it, _ = carry
-        _, g_e, c_e = _loss_terms(omega @ w + target, exponents)
-        grad = omega.T @ (w_mask * g_e) + inv_step * (w - weights)
-        hess = (omega * (w_mask * c_e)[:, None]).T @ omega + inv_step * eye
-        d = jax.scipy.linalg.solve(hess, grad, assume_a="pos")
-        f0 = objective(w)
-        slope = jnp.dot(grad, d)
-
-        def shrink(ls: tuple[jnp.ndarray, jnp.ndarray]) -> tuple[jnp.ndarray, jnp.ndarray]:
-            t, n = ls
-            return 0.5 * t, n + 1
-
-        def too_long(ls: tuple[jnp.ndarray, jnp.ndarray]) -> jnp.ndarray:
-            t, n = ls
-            return (objective(w - t * d) > f0 - 1e-4 * t * slope) & (n < 50)
-
-        t, _ = jax.lax.while_loop(too_long, shrink, (jnp.asarray(1.0), jnp.asarray(0)))
-        w_new = w - t * d
-        done = jnp.max(jnp.abs(t * d)) <= xtol * (1.0 + jnp.max(jnp.abs(w_new)))
-        return w_new, it + 1, done
-
-    def keep_going(carry: tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]) -> jnp.ndarray:
-        _, it, done = carry
-        return (~done) & (it < max_iter)
-
-    w_final, _, _ = jax.lax.while_loop(
-        keep_going, newton, (weights, jnp.asarray(0), jnp.asarray(False))
-    )
-    return w_final
+from ptirl.learner.prox import prox_step
 
 
 class CriticLaw(abc.ABC):
