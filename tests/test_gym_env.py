@@ -202,6 +202,7 @@ def test_observation_space_is_bounded_by_the_termination_radius(radius: float) -
             norms.append(np.linalg.norm(obs))
             if terminated or truncated:
                 break
-        assert terminated and info["left_omega"]
+        assert terminated
+        assert info["left_omega"]
         assert max(norms) <= radius
         assert info["t"] == pytest.approx(round(info["t"] / 1e-3) * 1e-3, abs=1e-12)

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 
 from ptirl.design import alpha_exact
 from ptirl.learner import FixedTimeCritic, GradientCritic, PredefinedTimeCritic, prox_step
+from ptirl.learner.prox import batchable_prox_step, batched_prox_step, loss_terms
 
 
 def _problem(seed: int, m: int = 40, n: int = 6):
@@ -117,3 +118,47 @@ def test_law_validation() -> None:
     with pytest.raises(ValueError, match="gamma2"):
         PredefinedTimeCritic(gain=1.0, gamma2=0.9)
     assert GradientCritic(gain=1.0).exponents == (1.0,)
+
+
+@pytest.mark.parametrize("exponents", [(0.5, 2.0), (1.0,), (0.75, 3.0), (1.5, 2.5)])
+def test_fast_loss_terms_agree_with_pow_to_a_few_ulp(exponents) -> None:
+    """The batched step's sqrt-and-products powers against ``pow`` (same formula otherwise)."""
+    e = jnp.asarray(np.concatenate([np.geomspace(1e-14, 1e3, 60), -np.geomspace(1e-9, 10, 20)]))
+    for fast, slow in zip(
+        loss_terms(e, exponents, fast=True), loss_terms(e, exponents), strict=True
+    ):
+        np.testing.assert_allclose(np.asarray(fast), np.asarray(slow), rtol=8e-16, atol=0)
+
+
+def test_batchable_prox_step_is_prox_step_alone_and_the_batched_step_under_vmap() -> None:
+    """One lane: exactly ``prox_step``; under ``vmap``: exactly ``batched_prox_step``, with the
+    stack shared (unbatched) or per lane."""
+    exponents = (0.5, 2.0)
+    rng = np.random.default_rng(4)
+    b, k, n = 9, 12, 5
+    stack = jnp.asarray(0.3 * rng.normal(size=(k, n)))
+    online = jnp.asarray(0.3 * rng.normal(size=(b, n)))
+    w = jnp.asarray(rng.normal(size=(b, n)))
+    target = jnp.asarray(rng.normal(size=(b, k + 1)))
+    mask = jnp.ones((b, k + 1), bool)
+    step = jnp.full(b, 0.8)
+    fn = batchable_prox_step(exponents)
+    omega0 = jnp.concatenate([stack, online[0][None]])
+    np.testing.assert_array_equal(
+        np.asarray(jax.jit(fn)(w[0], stack, online[0], target[0], mask[0], step[0])),
+        np.asarray(
+            jax.jit(prox_step, static_argnums=5)(w[0], omega0, target[0], mask[0], 0.8, exponents)
+        ),
+    )
+    shared = jax.jit(jax.vmap(fn, in_axes=(0, None, 0, 0, 0, 0)))(
+        w, stack, online, target, mask, step
+    )
+    want = jax.jit(
+        lambda *a: batched_prox_step(a[0], a[2], a[3], a[4], a[5], exponents, stack=a[1])
+    )(w, stack, online, target, mask, step)
+    np.testing.assert_array_equal(np.asarray(shared), np.asarray(want))
+    stacks = jnp.broadcast_to(stack, (b, k, n))
+    per_lane = jax.jit(jax.vmap(fn))(w, stacks, online, target, mask, step)
+    omega = jnp.concatenate([stacks, online[:, None]], axis=1)
+    want = jax.jit(lambda *a: batched_prox_step(*a, exponents))(w, omega, target, mask, step)
+    np.testing.assert_array_equal(np.asarray(per_lane), np.asarray(want))
