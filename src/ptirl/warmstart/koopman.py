@@ -83,7 +83,7 @@ them (:func:`koopman_warm_start`) and re-exports their public names.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, final
+from typing import Any, NamedTuple, final
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -232,6 +232,112 @@ def _default_Q_z(lifting: Lifting, Qx: np.ndarray, extra: float) -> np.ndarray:
     return C.T @ Qx @ C + extra * lam * (np.eye(lifting.size) - C.T @ C)
 
 
+class _Setup(NamedTuple):
+    """The checked arguments of :func:`koopman_warm_start`."""
+
+    n: int
+    ub: np.ndarray
+    radius: float
+    n_traj: int
+    h: float
+    n_steps: int
+    n_val: int
+    extra: float
+    lift: Lifting
+    s0: int
+    amplitude: float
+
+
+def _setup(
+    plant: ControlAffinePlant,
+    basis: Basis,
+    game: Game,
+    omega_radius: float,
+    n_traj: int,
+    horizon: float,
+    dt: float,
+    seed: int,
+    lifting: Lifting | None,
+    excitation: float,
+    n_validation: int | None,
+    residual_data: str,
+    extra_state_weight: float,
+) -> _Setup:
+    n, m = plant.n_state, plant.n_input
+    if not isinstance(basis, Basis) or basis.n_state != n:
+        raise ValueError(f"basis = {basis!r}; allowed: a Basis with n_state = {n}")
+    ub = np.asarray(game.u_bar, dtype=np.float64)
+    if ub.shape != (m,):
+        raise ValueError(f"game.u_bar has shape {ub.shape}; the plant has {m} inputs")
+    radius = check_positive("omega_radius", omega_radius)
+    T = check_int("n_traj", n_traj, low=1)
+    h = check_positive("dt", dt)
+    hor = check_positive("horizon", horizon)
+    n_steps = round(hor / h)
+    if n_steps < 1 or abs(n_steps * h - hor) > 1e-9 * max(1.0, hor):
+        raise ValueError(
+            f"horizon = {hor:g} is not a positive multiple of dt = {h:g}; allowed: k·dt"
+        )
+    exc = check_real("excitation", excitation, low=0.0, high=1.0)
+    if n_validation is None:
+        n_val = max(2, T // 4)
+    else:
+        n_val = check_int("n_validation", n_validation, low=1)
+    if residual_data not in ("closed_loop", "excitation"):
+        raise ValueError(
+            f"residual_data = {residual_data!r}; allowed: 'closed_loop' or 'excitation'"
+        )
+    extra = check_real("extra_state_weight", extra_state_weight, low=0.0, low_open=False)
+    lift = Lifting.identity(n) if lifting is None else lifting
+    if not isinstance(lift, Lifting) or lift.n_state != n:
+        raise ValueError(f"lifting = {lift!r}; allowed: a Lifting with n_state = {n}")
+    s0 = check_int("seed", seed, low=0)
+    amplitude = exc * float(ub.min())
+    return _Setup(n, ub, radius, T, h, n_steps, n_val, extra, lift, s0, amplitude)
+
+
+def _excitation(plant: ControlAffinePlant, a: _Setup) -> tuple[ExcitationData, ExcitationData]:
+    """The fitting and the held-out excitation data (seeds ``s0 + 2``, ``s0 + 3``)."""
+    n, radius, h, ub = a.n, a.radius, a.h, a.ub
+    data = collect_excitation_data(
+        plant,
+        sample_ball(n, radius, a.n_traj, a.s0),
+        dt=h,
+        n_steps=a.n_steps,
+        amplitude=a.amplitude,
+        seed=a.s0 + 2,
+        u_bar=ub,
+    )
+    held_out = collect_excitation_data(
+        plant,
+        sample_ball(n, radius, a.n_val, a.s0 + 1),
+        dt=h,
+        n_steps=a.n_steps,
+        amplitude=a.amplitude,
+        seed=a.s0 + 3,
+        u_bar=ub,
+    )
+    return data, held_out
+
+
+def _residual(
+    plant: ControlAffinePlant,
+    model: KoopmanModel,
+    policy: Policy,
+    held_out: ExcitationData,
+    a: _Setup,
+    residual_data: str,
+) -> tuple[PredictionStats, float]:
+    """The data that give ``c_K`` (restricted to Ω) and the plant time they took."""
+    if residual_data == "closed_loop":
+        x0_cl = sample_ball(a.n, a.radius, a.n_val, a.s0 + 6, boundary_fraction=0.5)
+        X_cl, U_cl = closed_loop_rollout(plant, policy, x0_cl, dt=a.h, n_steps=a.n_steps)
+        if not np.all(np.isfinite(X_cl)):
+            raise ValueError("the closed-loop validation trajectories became non-finite")
+        return model.prediction_stats(X_cl, U_cl, within=a.radius), a.n_val * a.n_steps * a.h
+    return model.prediction_stats(held_out.X, held_out.U, within=a.radius), 0.0
+
+
 def koopman_warm_start(
     plant: ControlAffinePlant,
     basis: Basis,
@@ -318,60 +424,17 @@ def koopman_warm_start(
     ValueError
         Bad arguments or data (see the step functions).
     """
-    n, m = plant.n_state, plant.n_input
-    if not isinstance(basis, Basis) or basis.n_state != n:
-        raise ValueError(f"basis = {basis!r}; allowed: a Basis with n_state = {n}")
-    ub = np.asarray(game.u_bar, dtype=np.float64)
-    if ub.shape != (m,):
-        raise ValueError(f"game.u_bar has shape {ub.shape}; the plant has {m} inputs")
-    radius = check_positive("omega_radius", omega_radius)
-    T = check_int("n_traj", n_traj, low=1)
-    h = check_positive("dt", dt)
-    hor = check_positive("horizon", horizon)
-    n_steps = round(hor / h)
-    if n_steps < 1 or abs(n_steps * h - hor) > 1e-9 * max(1.0, hor):
-        raise ValueError(
-            f"horizon = {hor:g} is not a positive multiple of dt = {h:g}; allowed: k·dt"
-        )
-    exc = check_real("excitation", excitation, low=0.0, high=1.0)
-    if n_validation is None:
-        n_val = max(2, T // 4)
-    else:
-        n_val = check_int("n_validation", n_validation, low=1)
-    if residual_data not in ("closed_loop", "excitation"):
-        raise ValueError(
-            f"residual_data = {residual_data!r}; allowed: 'closed_loop' or 'excitation'"
-        )
-    extra = check_real("extra_state_weight", extra_state_weight, low=0.0, low_open=False)
-    lift = Lifting.identity(n) if lifting is None else lifting
-    if not isinstance(lift, Lifting) or lift.n_state != n:
-        raise ValueError(f"lifting = {lift!r}; allowed: a Lifting with n_state = {n}")
-    s0 = check_int("seed", seed, low=0)
-    amplitude = exc * float(ub.min())
-
-    data = collect_excitation_data(
-        plant,
-        sample_ball(n, radius, T, s0),
-        dt=h,
-        n_steps=n_steps,
-        amplitude=amplitude,
-        seed=s0 + 2,
-        u_bar=ub,
-    )
-    held_out = collect_excitation_data(
-        plant,
-        sample_ball(n, radius, n_val, s0 + 1),
-        dt=h,
-        n_steps=n_steps,
-        amplitude=amplitude,
-        seed=s0 + 3,
-        u_bar=ub,
-    )
+    a = _setup(
+        plant, basis, game, omega_radius, n_traj, horizon, dt, seed, lifting,
+        excitation, n_validation, residual_data, extra_state_weight,
+    )  # fmt: skip
+    ub, radius, h, lift, s0 = a.ub, a.radius, a.h, a.lift, a.s0
+    data, held_out = _excitation(plant, a)
     model = fit_edmd(lift, data.X, data.U, h, regularization=regularization, closure=closure)
     prediction = model.prediction_stats(held_out.X, held_out.U)
 
     Qx = np.asarray(game.Qx, dtype=np.float64)
-    Qz = _default_Q_z(lift, Qx, extra) if Q_z is None else Q_z
+    Qz = _default_Q_z(lift, Qx, a.extra) if Q_z is None else Q_z
     R_ = np.diag(np.asarray(game.r, dtype=np.float64)) if R is None else R
     lqr = lifted_lqr(model, Qz, R_)
     scaling = scale_gain(
@@ -384,16 +447,8 @@ def koopman_warm_start(
         constraint_margin=constraint_margin,
     )
     policy = warm_start_policy(lift, scaling.gain, ub, linear_limit=1.0 - scaling.constraint_margin)
-    data_time = data.duration + held_out.duration
-    if residual_data == "closed_loop":
-        x0_cl = sample_ball(n, radius, n_val, s0 + 6, boundary_fraction=0.5)
-        X_cl, U_cl = closed_loop_rollout(plant, policy, x0_cl, dt=h, n_steps=n_steps)
-        if not np.all(np.isfinite(X_cl)):
-            raise ValueError("the closed-loop validation trajectories became non-finite")
-        residual = model.prediction_stats(X_cl, U_cl, within=radius)
-        data_time += n_val * n_steps * h
-    else:
-        residual = model.prediction_stats(held_out.X, held_out.U, within=radius)
+    residual, validation_time = _residual(plant, model, policy, held_out, a, residual_data)
+    data_time = data.duration + held_out.duration + validation_time
     cert = certify(model, lqr, scaling, residual, lyapunov_Q=lyapunov_Q)
     failed = "Koopman warm-start certificate failed (App. B): " + "; ".join(cert.failures) + "."
     if not cert.closed_loop_max_real < 0.0:
