@@ -2,7 +2,11 @@
 
 * :mod:`~ptirl.warmstart.koopman` -- the Koopman/EDMD construction of an admissible initial
   policy and initial critic weights from measured data (paper App. B,
-  ``app:koopman_warm_start``).
+  ``app:koopman_warm_start``): :func:`koopman_warm_start` chains its steps,
+  :mod:`~ptirl.warmstart.lifting` (``ψ``), :mod:`~ptirl.warmstart.data` (measured
+  trajectories), :mod:`~ptirl.warmstart.edmd` (the lifted model) and
+  :mod:`~ptirl.warmstart.certificate` (lifted LQR, constraint scaling, certificate, the
+  learner's start); :mod:`~ptirl.warmstart.checks` holds their shared argument checks.
 """
 
 from ptirl.warmstart.koopman import (
