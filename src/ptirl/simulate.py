@@ -1,13 +1,19 @@
-"""Layer 4: the fixed-step, float64, JAX-compiled closed-loop simulator.
+"""Layer 4: the fixed-step, float64, JAX-compiled closed loop.
 
 The plant ``ẋ = f(x) + g(x)(u + a) + k(x)d`` is integrated with classical RK4 over each
 sample interval while the controller's input is held (zero-order hold); the attack ``a(t)``
 and disturbance ``d(t)`` are continuous signals evaluated at the RK4 stage times. Only this
-module evaluates the drift ``f``. The loop is one ``lax.scan`` inside ``jax.jit``.
+module evaluates the drift ``f``.
 
-:func:`make_simulator` compiles once for a given plant, controller, signals, step and
-horizon and returns a function of ``(x0, controller_state)`` that can be called again (or
-``vmap``-ed over initial states) without recompiling.
+* :func:`rk4_step` -- one RK4 step of the plant with a held input (:func:`plant_rhs`);
+* :func:`closed_loop` -- the sampled loop as one ``lax.scan``: a control law (the learning
+  controller :func:`controller_law`, a static policy :func:`policy_law`, an open-loop input
+  :func:`held_input` or :func:`input_sequence`), the signals, and a recorder or a monitor.
+  ``ptirl run`` (:func:`simulate`), the batched sweep, the protocol's experiments, the
+  model-based references, the Koopman data and the Gymnasium env all run it;
+* :func:`make_simulator` compiles the learning loop once for a given plant, controller,
+  signals, step and horizon and returns a function of ``(x0, controller_state)`` that can be
+  called again (or ``vmap``-ed over initial states) without recompiling.
 """
 
 from __future__ import annotations
