@@ -2,8 +2,8 @@
 
 ``write_reproduction(..., jobs=2)`` (what the command does on two CPUs) draws the method
 comparisons of the protocols after the headline in a spawned second process while the main
-process draws the rest (``reproduce._save_figures``). This times both ways on the same
-:class:`~ptirl.experiments.reproduce.Reproduction`, alternately, and reports the medians and
+process draws the rest (``ptirl.studies.paper.save_figures``). This times both ways on the same
+:class:`~ptirl.studies.paper.Reproduction`, alternately, and reports the medians and
 their ratio (these machines are shared and noisy: compare the ratio of one invocation).
 
 The reproduction is ``reproduce(quick=True)`` (about 75 s), or one saved with ``--save``
@@ -23,7 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from ptirl.experiments import reproduce as RP
+from ptirl.studies import paper as RP
+from ptirl.studies.paper.figures import drawn_apart
 
 
 def main() -> None:
@@ -45,13 +46,13 @@ def main() -> None:
             with args.save.open("wb") as fh:
                 pickle.dump(repro, fh)
     stems = list(RP.figure_builders(repro))
-    apart = [s for s in stems if RP._drawn_apart(s)]
+    apart = [s for s in stems if drawn_apart(s)]
     times: dict[int, list[float]] = {1: [], 2: []}
     for _ in range(args.repeat):
         for jobs in (1, 2):
             with tempfile.TemporaryDirectory() as tmp:
                 t0 = time.perf_counter()
-                names = RP._save_figures(repro, Path(tmp), jobs)
+                names = RP.save_figures(repro, Path(tmp), jobs)
                 times[jobs].append(time.perf_counter() - t0)
                 assert len(names) == 2 * len(stems), names
     one, two = (statistics.median(times[j]) for j in (1, 2))

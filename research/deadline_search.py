@@ -37,9 +37,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ptirl.experiments import protocol, runner
-from ptirl.experiments.reproduce import BASELINES, REFERENCE_NORMS, baseline_scenario, scenario_for
 from ptirl.experiments.scenario import Scenario
 from ptirl.signals import PaperAttack, PaperDisturbance
+from ptirl.studies.paper.config import BASELINES, REFERENCE_NORMS, baseline_scenario, scenario_for
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0")

@@ -22,9 +22,9 @@ import numpy as np
 from ptirl.experiments import runner
 from ptirl.experiments.protocol import closed_loop_costs, sample_ball
 from ptirl.experiments.references import best_policy_weights, evaluate_policy
-from ptirl.experiments.reproduce import REFERENCE_NORMS, scenario_for
 from ptirl.learner.search import measured_cost_search
 from ptirl.signals import ZeroSignal
+from ptirl.studies.paper.config import REFERENCE_NORMS, scenario_for
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--protocol", default="warm-start")

@@ -19,8 +19,8 @@ import numpy as np
 import scipy.optimize
 
 from ptirl.experiments import runner
-from ptirl.experiments.reproduce import scenario_for
 from ptirl.game import control_penalty, saddle_policies, state_penalty
+from ptirl.studies.paper.config import scenario_for
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--protocol", default="warm-start")

@@ -17,8 +17,8 @@ import argparse
 import time
 
 from ptirl.experiments import runner
-from ptirl.experiments.reproduce import BASELINES, REFERENCE_NORMS, baseline_scenario, scenario_for
 from ptirl.experiments.scenario import Scenario
+from ptirl.studies.paper.config import BASELINES, REFERENCE_NORMS, baseline_scenario, scenario_for
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0,1,2,3,4")

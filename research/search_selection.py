@@ -23,8 +23,8 @@ import numpy as np
 
 from ptirl.experiments import protocol, runner
 from ptirl.experiments.references import evaluate_policy
-from ptirl.experiments.reproduce import REFERENCE_NORMS, scenario_for
 from ptirl.experiments.scenario import Scenario
+from ptirl.studies.paper.config import REFERENCE_NORMS, scenario_for
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0,1,2,3,4")

@@ -29,9 +29,9 @@ import numpy as np
 
 from ptirl.basis import Basis, ConcatBasis, PolynomialBasis, PowerBasis
 from ptirl.experiments import protocol, runner
-from ptirl.experiments.reproduce import BASELINES, REFERENCE_NORMS, baseline_scenario, scenario_for
 from ptirl.experiments.scenario import Scenario
 from ptirl.game import running_cost, saddle_policies
+from ptirl.studies.paper.config import BASELINES, REFERENCE_NORMS, baseline_scenario, scenario_for
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0,1,2,3,4")

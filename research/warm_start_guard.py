@@ -27,8 +27,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ptirl.experiments import protocol, runner
-from ptirl.experiments.reproduce import scenario_for
 from ptirl.experiments.scenario import updated
+from ptirl.studies.paper.config import scenario_for
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0,1,8")

@@ -27,8 +27,8 @@ import numpy as np
 
 from ptirl.experiments import protocol, runner
 from ptirl.experiments.references import evaluate_policy
-from ptirl.experiments.reproduce import initial_states, scenario_for
 from ptirl.experiments.scenario import updated
+from ptirl.studies.paper.config import initial_states, scenario_for
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="0,1,2")

@@ -11,10 +11,10 @@ import pytest
 from ptirl.basis import PolynomialBasis, RBFBasis
 from ptirl.experiments import protocol, runner
 from ptirl.experiments.references import evaluate_policy
-from ptirl.experiments.reproduce import scenario_for
 from ptirl.experiments.scenario import BUILTIN, Scenario, updated
 from ptirl.game import saddle_policies
 from ptirl.learner import damping_weights
+from ptirl.studies.paper.config import scenario_for
 from tests_support import linear_scenario_dict
 
 

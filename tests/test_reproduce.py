@@ -14,16 +14,11 @@ import pytest
 
 from ptirl.cli import main
 from ptirl.design import DesignParameters, design
-from ptirl.experiments.reproduce import (
-    BASELINE_DEADLINE,
-    BASELINES,
-    DEADLINE_WEIGHT,
-    DEADLINES,
-    FIXED_TIME_LAMBDA_X,
-    IC_LEVELS,
-    METHODS,
-    PROTOCOLS,
-    baseline_scenario,
+from ptirl.experiments.runner import deadline_term_acts, run_key, warm_start_key
+from ptirl.experiments.scenario import PAPER_X0
+from ptirl.studies import paper
+from ptirl.studies.paper import diagnostics, tasks
+from ptirl.studies.paper.claims import (
     claim_1,
     claim_2,
     claim_3,
@@ -34,14 +29,27 @@ from ptirl.experiments.reproduce import (
     claim_8,
     design_entries,
     evaluate_claims,
-    initial_states,
-    scenario_for,
     settling_time,
     sigma_growth,
     weight_path_fraction,
 )
-from ptirl.experiments.runner import deadline_term_acts, run_key, warm_start_key
-from ptirl.experiments.scenario import PAPER_X0
+from ptirl.studies.paper.config import (
+    BASELINE_DEADLINE,
+    BASELINES,
+    DEADLINE_WEIGHT,
+    DEADLINES,
+    FIXED_TIME_LAMBDA_X,
+    IC_LEVELS,
+    METHODS,
+    PROTOCOLS,
+    SEPARATE_SOURCE,
+    baseline_scenario,
+    initial_states,
+    scenario_for,
+    variant_scenario,
+)
+from ptirl.studies.paper.records import Reproduction, RunRecord
+from ptirl.studies.paper.report import converged_text
 
 ENTRY_KEYS = {"id", "claim", "paper", "measured", "pass"}
 FIGURES = (
@@ -329,14 +337,14 @@ def test_design_entries_match_the_paper() -> None:
 
 
 def test_optimiser_verdicts_read_as_words() -> None:
-    from ptirl.experiments.reproduce import _converged
-
-    assert _converged({"converged": True, "message": "CONVERGENCE: ..."}) == "yes"
-    assert _converged({"converged": False, "message": "ABNORMAL: "}).startswith(
+    assert converged_text({"converged": True, "message": "CONVERGENCE: ..."}) == "yes"
+    assert converged_text({"converged": False, "message": "ABNORMAL: "}).startswith(
         "no (the line search found no decrease"
     )
     assert (
-        _converged({"converged": False, "message": "STOP: TOTAL NO. OF ITERATIONS REACHED LIMIT"})
+        converged_text(
+            {"converged": False, "message": "STOP: TOTAL NO. OF ITERATIONS REACHED LIMIT"}
+        )
         == "no (stop: total no. of iterations reached limit)"
     )
 
@@ -445,7 +453,8 @@ def test_quick_report_shows_the_model_based_references(
     for r in rows:
         assert 0.0 < r["max_abs_u"] < 8.0
         assert r["objective_value"] >= 0.0
-    assert "## What the deadline allows (model-based references, not learners)" in md
+    for r in rows:  # every reference has its row in the report
+        assert f"| {r['name']} |" in md, r["name"]
 
 
 @pytest.mark.slow
@@ -464,13 +473,16 @@ def test_quick_policy_search_protocol_applies_the_searched_policy(
         own = info["by_protocol"]["policy-search"]
         assert own["policy_search"]["plant_time_s"] > 8 * 16 * 4.0
         assert own["data_time"] > own["policy_search"]["plant_time_s"]
-    assert "### The same claims under `policy-search`" in md
+    _assert_verdicts_rendered(report, md, "policy-search")
     claim_3 = next(c for c in report["claims"] if c["id"] == 3)
-    if not claim_3["pass"]:  # the failure note points to the measured selection repair
-        assert "research/search_selection.py" in md
-        pt = _run(report["runs"], "deadline-search", "pt-irl", 2.2)
-        if pt["state_norm_at_deadline"] is not None:  # ... and reports the deadline search
-            assert "Claim 3 under the named variant `deadline-search`" in md
+    if not claim_3["pass"]:  # the failing claims' numbers: the searches' ‖x(2.2)‖
+        for protocol in ("policy-search", "deadline-search"):
+            pt = _run(report["runs"], protocol, "pt-irl", 2.2)["state_norm_at_deadline"]
+            if pt is not None:
+                (line,) = [
+                    li for li in md.splitlines() if li.startswith(f"- Claim 3 under `{protocol}`")
+                ]
+                assert f"‖x(2.2)‖ = {pt:.3g}" in line
 
 
 @pytest.mark.slow
@@ -490,7 +502,20 @@ def test_quick_deadline_search_reuses_what_its_deadline_term_cannot_change(
     assert stacks["deadline-search"]["2.2"]["data_time"] > 8 * 16 * 4.0
     plain, dl = (_run(runs, p, "pt-irl", 2.2) for p in ("policy-search", "deadline-search"))
     assert [dl[k] for k in keys] != [plain[k] for k in keys]
-    assert "### The same claims under `deadline-search`" in md
+    _assert_verdicts_rendered(report, md, "deadline-search")
+
+
+def _assert_verdicts_rendered(report: dict[str, Any], md: str, protocol: str) -> None:
+    """The report has a section of ``protocol``'s claims with every claim's verdict."""
+    claims = report["claims_by_protocol"][protocol]
+    n_pass = sum(c["pass"] for c in claims)
+    (heading,) = [li for li in md.splitlines() if li.startswith("### ") and f"`{protocol}`" in li]
+    assert f"({n_pass} of {len(claims)} pass" in heading
+    section = md.split(heading, 1)[1].split("\n#", 1)[0]
+    for c in claims:
+        verdict = "**pass**" if c["pass"] else "FAIL"
+        (line,) = [li for li in section.splitlines() if li.startswith(f"| {c['id']} |")]
+        assert line.endswith(f"| {verdict} |"), line
 
 
 def _run(runs: list[dict[str, Any]], protocol: str, method: str, d: float) -> dict[str, Any]:
@@ -528,14 +553,18 @@ def test_quick_baselines_are_methods_with_their_own_cost(
             # its own cost gives its own closed loop
             pt = _run(runs, protocol, "pt-irl", 2.2)
             assert r22["state_norm_at_deadline"] != pt["state_norm_at_deadline"]
-    assert "Largest |ΔW| between a baseline's warm start and PT-IRL's" in md
-    # the failure note compares the three closed loops of every protocol, in numbers
+    # the baselines' table: one row per method and protocol
+    for method, info in base.items():
+        for protocol in info["by_protocol"]:
+            assert f"| {METHODS[method]} | {protocol} |" in md, (method, protocol)
+    # the failing claims' numbers compare the three closed loops of every protocol
     if not all(c["pass"] for c in report["claims"] if c["id"] in (7, 8)):
-        (note,) = [line for line in md.splitlines() if line.startswith("- Claims 7 and 8:")]
+        lines = md.splitlines()
+        assert any(line.startswith("- Claims 7 and 8:") for line in lines)
         for protocol in report["protocols"]:
             pt = _run(runs, protocol, "pt-irl", 2.2)["state_norm_at_deadline"]
             # a run that stopped (e.g. a --quick search that left Ω) shows as a dash
-            assert f"{protocol}: PT-IRL {'—' if pt is None else f'{pt:.3g}'}" in note
+            assert f"  - {protocol}: PT-IRL {'—' if pt is None else f'{pt:.3g}'} " in md
 
 
 @pytest.mark.slow
@@ -592,7 +621,6 @@ def test_quick_directory_has_a_manifest_that_ptirl_show_verifies(
 
 
 def test_the_seed_reaches_every_scenario_and_the_default_is_the_built_in_one() -> None:
-    from ptirl.experiments import reproduce as R
     from ptirl.experiments.scenario import BUILTIN
 
     # the default reproduction keeps the built-in scenarios' seed, so its numbers stay
@@ -601,9 +629,9 @@ def test_the_seed_reaches_every_scenario_and_the_default_is_the_built_in_one() -
     for p in PROTOCOLS:
         assert scenario_for(2.2, p, seed=7).seed == 7
         assert all(baseline_scenario(m, p, seed=7).seed == 7 for m in BASELINES)
-    assert R._variant_scenario({"learner": {"bank_windows": 300}}, quick=True, seed=7).seed == 7
+    assert variant_scenario({"learner": {"bank_windows": 300}}, quick=True, seed=7).seed == 7
     # ... and the manifest's scenarios carry the reproduction's seed
-    repro = R.Reproduction(
+    repro = Reproduction(
         quick=True,
         headline="warm-start",
         protocols=tuple(PROTOCOLS),
@@ -619,17 +647,15 @@ def test_the_seed_reaches_every_scenario_and_the_default_is_the_built_in_one() -
         wall_time_s=0.0,
         seed=7,
     )
-    inputs = R.reproduction_inputs(repro)
+    inputs = paper.reproduction_inputs(repro)
     assert inputs["reproduce"]["seed"] == 7
     assert {sc["seed"] for sc in inputs["scenarios"].values()} == {7}
 
 
 @pytest.mark.parametrize("seed", [-1, 1.5, True])
 def test_a_bad_seed_is_refused_before_any_work(seed: Any) -> None:
-    from ptirl.experiments import reproduce as R
-
     with pytest.raises(ValueError, match="seed"):
-        R.reproduce(quick=True, jobs=1, seed=seed)
+        paper.reproduce(quick=True, jobs=1, seed=seed)
 
 
 def test_the_cli_refuses_a_negative_seed(
@@ -676,8 +702,6 @@ def test_a_quick_run_at_another_seed_changes_the_data_and_nothing_else(
         assert refs1[name]["state_norm_at_2.2"] == r["state_norm_at_2.2"], name
     assert report1["all_runs_respect_u_bound"]
     # the rows measured separately at seed 0 are not shown next to another seed's runs
-    from ptirl.experiments.reproduce import SEPARATE_SOURCE
-
     assert any(v["source"] == SEPARATE_SOURCE for v in report0["variants"])
     assert all(v["source"] != SEPARATE_SOURCE for v in report1["variants"])
 
@@ -685,15 +709,14 @@ def test_a_quick_run_at_another_seed_changes_the_data_and_nothing_else(
 def test_a_baseline_whose_protocol_stops_is_reported_not_fatal(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    from ptirl.experiments import reproduce as R
     from ptirl.experiments.runner import ScenarioError
 
     def stop(sc: Any, **_: Any) -> Any:
         raise ScenarioError("uninformative replay stack: σ_min = 0.01 < σ_req = 0.03")
 
-    monkeypatch.setattr(R, "prepare_scenario", stop)
+    monkeypatch.setattr(tasks, "prepare_scenario", stop)
     lines: list[str] = []
-    out = R._baselines_task(("adp-irl",), True, 0, ("warm-start",), progress=lines.append)
+    out = tasks.baselines_task(("adp-irl",), True, 0, ("warm-start",), progress=lines.append)
     adp = out["adp-irl"]
     assert adp["records"] == []
     assert adp["info"] == {
@@ -702,49 +725,68 @@ def test_a_baseline_whose_protocol_stops_is_reported_not_fatal(
     assert any("stopped before the run" in line for line in lines)
 
 
-def test_the_claim_7_note_reads_the_numbers_it_reports() -> None:
-    from ptirl.experiments import reproduce as R
+# --------------------------------------------------------------------------- failing claims
 
+
+def _synthetic(records: list[Any], protocols: tuple[str, ...], **kw: Any) -> Reproduction:
+    fields: dict[str, Any] = {
+        "quick": True,
+        "headline": "warm-start",
+        "protocols": protocols,
+        "designs": {2.2: design(DesignParameters(deadline=2.2))},
+        "records": records,
+        "stacks": {},
+        "weights": {},
+        "claims": {},
+        "design_numbers": [],
+        "certificates": {},
+        "variants": [],
+        "settings": {"r_x": 0.04, "ic_rule": "nominal direction scaled"},
+        "wall_time_s": 0.0,
+    }
+    return Reproduction(**(fields | kw))
+
+
+def test_the_baseline_facts_are_the_numbers_of_the_three_closed_loops() -> None:
     def rec(protocol: str, method: str, norm: float, peak: float) -> Any:
         row = {"deadline": 2.2, "state_norm_at_deadline": norm, "max_abs_u": peak}
-        return R.RunRecord(protocol, method, "nominal", np.zeros(4), None, row)
+        return RunRecord(protocol, method, "nominal", np.zeros(4), None, row)  # type: ignore[arg-type]
 
-    def repro(norms: dict[str, tuple[float, float, float]]) -> Any:
+    def facts(norms: dict[str, tuple[float, float, float]]) -> dict[str, Any]:
         records = [
             rec(p, m, n, 7.0 + i / 10)
             for p, ns in norms.items()
             for i, (m, n) in enumerate(zip(METHODS, ns, strict=True))
         ]
-        d = design(DesignParameters(deadline=2.2))
-        return R.Reproduction(
-            quick=True, headline="warm-start", protocols=tuple(norms), designs={2.2: d},
-            records=records, stacks={}, weights={}, claims={}, design_numbers=[],
-            certificates={}, variants=[], settings={}, wall_time_s=0.0,
-        )  # fmt: skip
+        return diagnostics.baseline_facts(_synthetic(records, tuple(norms)))
 
-    note = R._baseline_note(
-        repro({"warm-start": (0.5, 0.1, 0.2), "policy-search": (0.05, 0.1, 0.15)})
-    )
-    assert "It is behind both under warm-start:" in note
-    assert "ahead of both baselines under policy-search (2×, 3×)" in note
-    assert "the claim asks for 5×" in note
-    assert "The baselines' peaks are 7.1–7.2" in note
-    note = R._baseline_note(repro({"policy-search": (0.01, 0.1, 0.06)}))
-    assert "ahead of both baselines under policy-search (10×, 6×)." in note
-    assert "behind" not in note
-    assert "asks for 5×" not in note
+    b = facts({"warm-start": (0.5, 0.1, 0.2), "policy-search": (0.05, 0.1, 0.15)})
+    assert b["behind_policy_iteration"] == ["warm-start"]
+    assert b["behind_searched"] == []
+    assert list(b["ahead"]) == ["policy-search"]
+    assert b["ahead"]["policy-search"] == pytest.approx([2.0, 3.0])
+    assert b["ratios"]["warm-start"] == pytest.approx([0.2, 0.4])
+    assert not b["fivefold"]
+    assert b["baseline_peaks"] == pytest.approx((7.1, 7.2))
+    assert b["by_protocol"]["warm-start"]["adp-irl"] == {"state_norm_at_2.2": 0.2, "max_abs_u": 7.2}
+    assert b["lambda_x"] == {"fixed-time-irl": FIXED_TIME_LAMBDA_X, "adp-irl": 0.0}
+    b = facts({"policy-search": (0.01, 0.1, 0.06)})
+    assert b["ahead"]["policy-search"] == pytest.approx([10.0, 6.0])
+    assert b["fivefold"]
+    assert b["behind_policy_iteration"] == b["behind_searched"] == []
     # behind under the search: no Bellman fixed point to blame
-    note = R._baseline_note(repro({"policy-search": (0.2, 0.1, 0.15)}))
-    assert "It is behind both under policy-search, where every method's policy comes" in note
-    assert "Bellman" not in note
+    b = facts({"policy-search": (0.2, 0.1, 0.15)})
+    assert b["behind_searched"] == ["policy-search"]
+    assert b["behind_policy_iteration"] == []
+    assert b["ahead"] == {}
 
 
-def test_the_deadline_search_note_says_whether_the_state_stays_inside() -> None:
-    from ptirl.experiments import reproduce as R
-
+def test_the_deadline_search_facts_say_whether_the_state_stays_inside() -> None:
     t = np.linspace(0.0, 12.0, 1201)
 
-    def repro(norm_path: np.ndarray, entry: float | None, passed: bool) -> Any:
+    def facts(
+        norm_path: np.ndarray, entry: float | None, passed: bool, protocols: tuple[str, ...]
+    ) -> dict[str, Any] | None:
         x = np.zeros((t.size, 4))
         x[:, 0] = norm_path
         result = SimpleNamespace(trajectory=SimpleNamespace(t=t, x=x))
@@ -753,31 +795,60 @@ def test_the_deadline_search_note_says_whether_the_state_stays_inside() -> None:
             "state_norm_at_deadline": float(norm_path[220]),
             "entry_time": entry,
         }
-        rec = R.RunRecord("deadline-search", "pt-irl", "nominal", x[0], result, row)
-        d = design(DesignParameters(deadline=2.2))
-        return R.Reproduction(
-            quick=True, headline="warm-start", protocols=("warm-start", "deadline-search"),
-            designs={2.2: d}, records=[rec], stacks={}, weights={},
-            claims={"deadline-search": [{"id": 3, "pass": passed}]}, design_numbers=[],
-            certificates={}, variants=[], settings={"r_x": 0.04}, wall_time_s=0.0,
-        )  # fmt: skip
+        rec = RunRecord("deadline-search", "pt-irl", "nominal", x[0], result, row)  # type: ignore[arg-type]
+        claims = {"deadline-search": [{"id": 3, "pass": passed}]}
+        return diagnostics.deadline_search_facts(_synthetic([rec], protocols, claims=claims))
 
+    both = ("warm-start", "deadline-search")
     # inside at T_p, out again to 0.09, in for good at 4.6 s
     path = np.where(t < 2.2, 1.0 - t / 2.3, np.where(t < 4.6, 0.09, 0.01))
     path[220] = 0.03
-    note = R._deadline_search_note(repro(path, 4.6, True))
-    assert "‖x(2.2)‖ = 0.03, and the claim passes there" in note
-    assert "reaches ‖x‖ = 0.09 > r_x = 0.04 and enters r_x for good at 4.6 s" in note
-    assert "does not hold" in note
-    # inside from T_p on: the note says so, and takes the claim's verdict as it is
+    f = facts(path, 4.6, True, both)
+    assert f is not None
+    assert f["state_norm_at_2.2"] == pytest.approx(0.03)
+    assert f["claim_3_pass"] is True
+    assert f["max_state_norm_after_T_p"] == pytest.approx(0.09)
+    assert f["r_x"] == 0.04
+    assert f["stays_inside"] is False
+    assert f["entry_time"] == 4.6
+    assert f["deadline_weight"] == DEADLINE_WEIGHT
+    # inside from T_p on, with the claim's verdict as it is
     calm = np.where(t < 2.2, 1.0, 0.02)
-    note = R._deadline_search_note(repro(calm, 2.2, False))
-    assert "the claim fails there" in note
-    assert "stays inside r_x after T_p (max ‖x‖ = 0.02)" in note
+    f = facts(calm, 2.2, False, both)
+    assert f is not None
+    assert f["claim_3_pass"] is False
+    assert f["stays_inside"] is True
+    assert f["max_state_norm_after_T_p"] == pytest.approx(0.02)
     # never in for good
-    note = R._deadline_search_note(repro(np.where(t < 2.2, 1.0, 0.5), None, False))
-    assert "is not inside r_x for good by the end of the run" in note
-    # no deadline-search run: no note
-    other = repro(calm, 2.2, True)
-    other.protocols = ("warm-start",)
-    assert R._deadline_search_note(other) is None
+    f = facts(np.where(t < 2.2, 1.0, 0.5), None, False, both)
+    assert f is not None
+    assert f["entry_time"] is None
+    assert not f["stays_inside"]
+    # no deadline-search run: no facts
+    assert facts(calm, 2.2, True, ("warm-start",)) is None
+
+
+def test_the_report_renders_the_numbers_of_the_failing_claims() -> None:
+    rows = _paper_like()
+    _modify(rows, "pt-irl", 2.2, "nominal", state_norm_at_deadline=0.466)  # claims 3, 7 fail
+    claims = evaluate_claims(
+        rows,
+        stacks={d: {"sigma_min": 0.1, "cond": 9.0, "informativity_time": 0.0} for d in DEADLINES},
+        weights={d: {"path_fraction": 0.9, "w_final": np.ones(10)} for d in DEADLINES},
+    )
+    failing = [c["id"] for c in claims if not c["pass"]]
+    assert failing == [3, 7]
+    stub = SimpleNamespace(trajectory=SimpleNamespace(t=np.zeros(1)))  # no trajectory kept
+    records = [RunRecord("warm-start", r["method"], r["ic"], np.zeros(4), stub, r) for r in rows]  # type: ignore[arg-type]
+    repro = _synthetic(records, ("warm-start",), claims={"warm-start": claims})
+    md = paper.report_markdown(repro)
+    assert diagnostics.failing_claims(repro) == {3, 7}
+    for c in claims:  # every claim with its verdict
+        verdict = "**pass**" if c["pass"] else "FAIL"
+        (line,) = [li for li in md.splitlines() if li.startswith(f"| {c['id']} | ")]
+        assert line.endswith(f"| {verdict} |"), line
+    assert "headline protocol `warm-start`: 6 of 8 pass" in md
+    # the numbers behind claims 7 and 8: PT-IRL's and the baselines' ‖x(2.2)‖ and peaks
+    assert "  - warm-start: PT-IRL 0.466 (peak |u| 7.95), Fixed-time IRL 0.1 (peak |u| 6.2)" in md
+    assert "PT-IRL behind both: warm-start" in md
+    assert "the baselines' peaks |u|: 6.2–6.2" in md

@@ -19,7 +19,7 @@ def test_example_file_is_the_builtin_written_out() -> None:
 
 @pytest.mark.parametrize("method", ["adp-irl", "fixed-time-irl"])
 def test_baseline_example_files_are_the_baseline_scenarios(method: str) -> None:
-    from ptirl.experiments.reproduce import baseline_scenario
+    from ptirl.studies.paper import baseline_scenario
 
     path = EXAMPLE.parent / f"{method}.toml"
     scenario = baseline_scenario(method, "offline-pi")

@@ -60,8 +60,8 @@ def _progress(msg: str) -> None:
 def _run_reproduce(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ptirl.experiments.reproduce import reproduce, write_reproduction
     from ptirl.results import ManifestStart, check_writable
+    from ptirl.studies.paper import reproduce, write_reproduction
 
     out = Path(args.out)
     check_writable(out, force=args.force)

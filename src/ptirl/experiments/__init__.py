@@ -5,5 +5,5 @@
 * :mod:`~ptirl.experiments.runner` -- one scenario end to end, with its metrics;
 * :mod:`~ptirl.experiments.batch` -- many closed-loop runs in one compiled call;
 * :mod:`~ptirl.experiments.sweep` -- sweeps over deadlines, initial states and methods;
-* :mod:`~ptirl.experiments.reproduce` -- the paper's experiment and its claims.
+* the paper's experiment and its claims are a study: :mod:`ptirl.studies.paper`.
 """
