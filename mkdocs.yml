@@ -48,6 +48,7 @@ nav:
           - ptirl.simulate: reference/api/simulate.md
           - ptirl.warmstart: reference/api/warmstart.md
           - ptirl.experiments: reference/api/experiments.md
+          - ptirl.studies: reference/api/studies.md
           - ptirl.results: reference/api/results.md
           - ptirl.plotting: reference/api/plotting.md
           - ptirl.cli: reference/api/cli.md

@@ -57,6 +57,7 @@ API_ORDER = (
     "ptirl.simulate",
     "ptirl.warmstart",
     "ptirl.experiments",
+    "ptirl.studies",
     "ptirl.results",
     "ptirl.plotting",
     "ptirl.cli",
