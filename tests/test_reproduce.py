@@ -509,7 +509,8 @@ def _assert_verdicts_rendered(report: dict[str, Any], md: str, protocol: str) ->
     """The report has a section of ``protocol``'s claims with every claim's verdict."""
     claims = report["claims_by_protocol"][protocol]
     n_pass = sum(c["pass"] for c in claims)
-    (heading,) = [li for li in md.splitlines() if li.startswith("### ") and f"`{protocol}`" in li]
+    start = f"### The same claims under `{protocol}` ("
+    (heading,) = [li for li in md.splitlines() if li.startswith(start)]
     assert f"({n_pass} of {len(claims)} pass" in heading
     section = md.split(heading, 1)[1].split("\n#", 1)[0]
     for c in claims:
