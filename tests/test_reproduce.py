@@ -389,6 +389,13 @@ def test_quick_report_has_every_claim_and_design_number(
     assert report["wall_time_s"] > 0
     for c in report["claims"]:
         assert f"| {c['id']} |" in md
+    assert _run_table_rows(md) == len(report["runs"])
+
+
+def _run_table_rows(md: str) -> int:
+    """The data rows of report.md's run table."""
+    section = md.split("## Run table\n", 1)[1].split("\n## ", 1)[0]
+    return sum(1 for li in section.splitlines() if li.startswith("| ")) - 1  # the header
 
 
 @pytest.mark.slow
@@ -849,6 +856,7 @@ def test_the_report_renders_the_numbers_of_the_failing_claims() -> None:
         (line,) = [li for li in md.splitlines() if li.startswith(f"| {c['id']} | ")]
         assert line.endswith(f"| {verdict} |"), line
     assert "headline protocol `warm-start`: 6 of 8 pass" in md
+    assert _run_table_rows(md) == len(rows)
     # the numbers behind claims 7 and 8: PT-IRL's and the baselines' ‖x(2.2)‖ and peaks
     assert "  - warm-start: PT-IRL 0.466 (peak |u| 7.95), Fixed-time IRL 0.1 (peak |u| 6.2)" in md
     assert "PT-IRL behind both: warm-start" in md
