@@ -30,12 +30,14 @@ lambda_x = 0.0
 deadline = 1.0
 stack_size = 20
 [learner]
-warm_start = "none"
 policy_iterations = 0
-bank_windows = 60
-bank_radius = 1.0
 probe_amplitude = 0.003
 initial_weights = [0.3, 0.0, 1.5]
+[learner.warm_start]
+kind = "none"
+[learner.bank]
+windows = 60
+radius = 1.0
 [simulation]
 x0 = [0.5, -0.5]
 horizon = 1.0
@@ -103,7 +105,10 @@ def test_existing_output_needs_force(
     [
         (('model = "vamvoudakis-lewis"', 'model = "no_such_pkg.mod:Plant"'), "no_such_pkg"),
         (("x0 = [0.5, -0.5]", "x0 = [0.5, -0.5, 1.0]"), "simulation.x0"),
-        (("bank_radius = 1.0", "bank_radius = 1e-4"), "uninformative replay stack"),
+        (
+            ("windows = 60\nradius = 1.0", "windows = 60\nradius = 1e-4"),
+            "uninformative replay stack",
+        ),
         (("initial_weights = [0.3, 0.0, 1.5]", "initial_weights = [0.3]"), "initial_weights"),
         (("R = [1.0]", "R = [1.0, 2.0]"), "game.R"),
     ],
@@ -174,7 +179,7 @@ def test_user_plant_returning_nan_fails_with_reason(user_module: str, tmp_path: 
         SMALL.replace('model = "vamvoudakis-lewis"', f'model = "{user_module}:NanBeyond"')
         .replace("x0 = [0.5, -0.5]", "x0 = [0.0, 0.75]")
         .replace("initial_weights = [0.3, 0.0, 1.5]", 'initial_weights = "zero"')
-        .replace("bank_radius = 1.0", "bank_radius = 0.5")
+        .replace("windows = 60\nradius = 1.0", "windows = 60\nradius = 0.5")
         .replace("[learner]", "[learner]\nlearn_from = 0.99")
     )
     out = tmp_path / "o"

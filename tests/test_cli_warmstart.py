@@ -30,10 +30,12 @@ lambda_x = 0.0
 deadline = 1.0
 stack_size = 20
 [learner]
-warm_start = "none"
 policy_iterations = 0
-bank_windows = 60
-warm_start_radius = 1.0
+[learner.warm_start]
+kind = "none"
+radius = 1.0
+[learner.bank]
+windows = 60
 [simulation]
 x0 = [0.5, -0.5]
 horizon = 1.0

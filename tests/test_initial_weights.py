@@ -43,7 +43,7 @@ def test_the_fit_is_the_projector_onto_the_range_of_g0(n: int, m: int) -> None:
 
 
 def test_on_the_manipulator_it_weighs_the_joint_velocities() -> None:
-    built = runner._build(BUILTIN["paper-tp2.2"])
+    built = runner.build_scenario(BUILTIN["paper-tp2.2"])
     labels = built.basis.labels
     expected = np.array([1.0 if lab in ("x3^2", "x4^2") else 0.0 for lab in labels])
     np.testing.assert_array_equal(built.weights, expected)  # exact, no rounding noise
@@ -52,7 +52,7 @@ def test_on_the_manipulator_it_weighs_the_joint_velocities() -> None:
 
 def test_its_policy_is_damping_injection_through_the_input_map() -> None:
     """u = −ū tanh(R⁻¹M⁻¹q̇/ū): no position feedback, and u·q̇ < 0 near the origin."""
-    built = runner._build(BUILTIN["paper-tp2.2"])
+    built = runner.build_scenario(BUILTIN["paper-tp2.2"])
     plant, basis, game = built.plant, built.basis, built.game
     w = jnp.asarray(built.weights)
     rng = np.random.default_rng(3)
@@ -106,23 +106,23 @@ def test_the_scenario_option() -> None:
     assert Scenario.model_validate(d).learner.initial_weights == "zero"  # the schema default
     d["learner"]["initial_weights"] = "damping"
     sc = Scenario.model_validate(d)
-    built = runner._build(sc)
+    built = runner.build_scenario(sc)
     B = np.asarray(built.plant.input_map(jnp.zeros(built.plant.n_state)))
     np.testing.assert_allclose(
         built.weights,
-        damping_weights(built.basis, B, radius=sc.learner.warm_start_radius),
+        damping_weights(built.basis, B, radius=sc.learner.warm_start.radius),
         atol=0,
     )
     d["plant"]["params"]["B"] = [[0.0], [0.0]]  # g(0) = 0: nothing to damp
     with pytest.raises(runner.ScenarioError, match='"damping": input_map_at_origin must be'):
-        runner._build(Scenario.model_validate(d))
+        runner.build_scenario(Scenario.model_validate(d))
     d = linear_scenario_dict()
     d["learner"]["initial_weights"] = "dampin"
     with pytest.raises(ValueError, match="initial_weights"):
         Scenario.model_validate(d)
     d["learner"]["initial_weights"] = [0.3]
     with pytest.raises(runner.ScenarioError, match="initial_weights has 1 entries"):
-        runner._build(Scenario.model_validate(d))
+        runner.build_scenario(Scenario.model_validate(d))
 
 
 def _warm_start_policy_run(seed: int, initial_weights: str) -> np.ndarray:
@@ -132,7 +132,7 @@ def _warm_start_policy_run(seed: int, initial_weights: str) -> np.ndarray:
         {"learner": {"initial_weights": initial_weights}},
     )
     ws = runner.compute_warm_start(sc)
-    built = runner._build(sc)
+    built = runner.build_scenario(sc)
     plant = built.plant
     run = evaluate_policy(
         plant,

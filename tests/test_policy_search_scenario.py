@@ -1,4 +1,4 @@
-"""``learner.policy_search_iterations`` in a scenario: the search, its data time, the policy."""
+"""``[learner.search] kind = "finite-difference"``: the search, its data time, the policy."""
 
 from __future__ import annotations
 
@@ -14,17 +14,21 @@ from ptirl.experiments.scenario import Scenario
 from tests_support import linear_scenario_dict
 
 SEARCH = {
-    "policy_search_iterations": 40,
-    "policy_search_starts": 8,
-    "policy_search_horizon": 10.0,
-    "policy_search_dt": 0.01,
-    "policy_search_step": 0.01,
+    "kind": "finite-difference",
+    "iterations": 40,
+    "starts": 8,
+    "horizon": 10.0,
+    "dt": 0.01,
+    "step": 0.01,
 }
 
 
-def _scenario(**learner: object) -> Scenario:
+def _scenario(learner: dict | None = None, **search: object) -> Scenario:
+    """The linear scenario with the search of ``SEARCH | search`` (``iterations = 0``: none)."""
     d = linear_scenario_dict()
-    d["learner"].update(SEARCH | learner)
+    table = SEARCH | search
+    d["learner"].update(learner or {})
+    d["learner"]["search"] = table if table["iterations"] else {"kind": "none"}
     return Scenario.model_validate(d)
 
 
@@ -40,7 +44,7 @@ def test_search_reaches_the_riccati_policy_and_that_policy_acts() -> None:
     P = scipy.linalg.solve_continuous_are(A, B, np.eye(2), np.eye(1))
     w = np.array(ps["weights"])
     np.testing.assert_allclose(w[1:], [2 * P[0, 1], P[1, 1]], rtol=2e-2)
-    # the searched policy is the applied one (policy_search_until unset: the whole run)
+    # the searched policy is the applied one (learner.search.until unset: the whole run)
     x, u = res.trajectory.x, res.trajectory.u
     for j in (0, len(u) // 2):
         s = (w[1] * x[j, 0] + 2 * w[2] * x[j, 1]) / (2 * 1.0 * 50.0)
@@ -52,7 +56,7 @@ def test_search_reaches_the_riccati_policy_and_that_policy_acts() -> None:
 
 
 def test_until_hands_over_to_the_critic() -> None:
-    res = run_scenario(_scenario(policy_search_until=0.0, policy_search_iterations=2))
+    res = run_scenario(_scenario(until=0.0, iterations=2))
     w = np.array(res.metrics["policy_search"]["weights"])
     x, u = res.trajectory.x, res.trajectory.u
     s = (w[1] * x[0, 0] + 2 * w[2] * x[0, 1]) / 100.0
@@ -65,9 +69,9 @@ def test_until_hands_over_to_the_critic() -> None:
 @pytest.mark.parametrize(
     ("learner", "match"),
     [
-        ({"data": "online"}, "needs learner.data = 'bank'"),
-        ({"policy_search_horizon": 1.005}, "whole number of learner.policy_search_dt"),
-        ({"policy_search_starts": 0}, "policy_search_starts"),
+        ({"learner": {"data": "online"}}, "needs learner.data = 'bank'"),
+        ({"horizon": 1.005}, "whole number of learner.search.dt"),
+        ({"starts": 0}, "learner.search.starts"),
     ],
 )
 def test_inconsistent_search_settings_are_refused(learner: dict, match: str) -> None:
@@ -81,13 +85,11 @@ def test_deadline_term_buys_a_faster_loop_after_the_deadline() -> None:
     from ptirl.experiments.protocol import closed_loop_costs, sample_ball
     from ptirl.experiments.runner import prepare_scenario
 
-    plain = run_scenario(_scenario(policy_search_iterations=20))
-    charged = run_scenario(
-        _scenario(policy_search_iterations=20, policy_search_deadline_weight=10.0)
-    )
+    plain = run_scenario(_scenario(iterations=20))
+    charged = run_scenario(_scenario(iterations=20, deadline_weight=10.0))
     assert plain.metrics["policy_search"]["deadline_weight"] == 0.0
     assert charged.metrics["policy_search"]["deadline_weight"] == 10.0
-    prep = prepare_scenario(_scenario(policy_search_iterations=0))
+    prep = prepare_scenario(_scenario(iterations=0))
     plant, basis, game = prep.plant, prep.basis, prep.controller.game
     starts = sample_ball(32, 2, 2.0, np.random.default_rng(123))  # not the search's own
     common = {"horizon": 10.0, "dt": 0.01, "deadline": 1.0, "r_x": 0.04}
@@ -104,5 +106,5 @@ def test_deadline_term_buys_a_faster_loop_after_the_deadline() -> None:
 
 def test_negative_or_infinite_deadline_weights_are_refused() -> None:
     for bad in (-1.0, float("inf")):
-        with pytest.raises(ValidationError, match="policy_search_deadline_weight"):
-            _scenario(policy_search_deadline_weight=bad)
+        with pytest.raises(ValidationError, match=r"learner\.search\.deadline_weight"):
+            _scenario(deadline_weight=bad)

@@ -49,7 +49,10 @@ def test_builtin_deadlines() -> None:
         ("[simulation]\ndt = 0.003\n", "whole number"),
         ("[simulation]\nhorizon = 1.0\n", "shorter than the deadline"),
         ("[basis]\nfamily = 'fourier'\n", "basis.family"),
-        ("[learner]\nbank_windows = 10\n", "bank_windows"),
+        ("[learner.bank]\nwindows = 10\n", "learner.bank.windows"),
+        ("[learner.warm_start]\nkind = 'koopman'\nrounds = 2\n", "learner.warm_start.rounds"),
+        ("[learner.search]\nkind = 'finite-difference'\n", "learner.search.iterations"),
+        ("[learner.search]\nkind = 'grid'\n", "learner.search"),
         ("[plant]\nmodle = 'x'\n", "plant.modle"),
         ("nonsense = 1\n", "nonsense"),
         ("[game]\ngamma_a = nan\n", "game.gamma_a"),
@@ -113,7 +116,62 @@ def test_updated_merges_sections_and_replaces_top_level_fields() -> None:
     assert sc.learner.initial_weights == "zero"
     assert (sc.name, sc.seed) == ("other", 3)
     # the rest of the section, and the original, are untouched
-    assert sc.learner.bank_windows == base.learner.bank_windows
+    assert sc.learner.bank == base.learner.bank
     assert base.learner.initial_weights == "damping"
     with pytest.raises(ValidationError):
         updated(base, {"learner": {"initial_weights": "dampin"}})
+
+
+def test_updated_merges_sub_tables_and_a_new_kind_starts_from_its_defaults() -> None:
+    from ptirl.experiments.scenario import KoopmanSpec, QuadraticPISpec, updated
+
+    base = updated(BUILTIN["paper-tp2.2"], {"learner": {"warm_start": {"rounds": 1}}})
+    sc = updated(base, {"learner": {"bank": {"radius": 1.0}}})
+    assert (sc.learner.bank.windows, sc.learner.bank.radius) == (600, 1.0)
+    assert sc.learner.warm_start == QuadraticPISpec(rounds=1)
+    koop = updated(base, {"learner": {"warm_start": {"kind": "koopman", "horizon": 2.0}}})
+    assert koop.learner.warm_start == KoopmanSpec(horizon=2.0)
+
+
+@pytest.mark.parametrize(
+    ("text", "line"),
+    [
+        (
+            "[learner]\npolicy_search_iterations = 5\n",
+            "learner.policy_search_iterations moved to [learner.search] iterations",
+        ),
+        ("[learner]\nbank_windows = 300\n", "learner.bank_windows moved to [learner.bank] windows"),
+        (
+            "[learner]\nkoopman_horizon = 2.0\n",
+            "learner.koopman_horizon moved to [learner.warm_start] horizon",
+        ),
+        (
+            "[learner]\nwarm_start = 'koopman'\n",
+            "learner.warm_start = 'koopman' moved to [learner.warm_start] kind = 'koopman'",
+        ),
+    ],
+)
+def test_an_old_flat_learner_key_names_its_new_place(text: str, line: str, tmp_path: Path) -> None:
+    path = tmp_path / "old.toml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ValueError, match="moved to") as info:
+        load_scenario(path)
+    assert str(info.value) == f"invalid scenario {path}: {line}"
+
+
+def test_every_flat_key_of_the_old_schema_is_mapped_to_a_field() -> None:
+    from ptirl.experiments.scenario import (
+        MOVED_LEARNER_KEYS,
+        BankSpec,
+        FiniteDifferenceSpec,
+        KoopmanSpec,
+        QuadraticPISpec,
+    )
+
+    tables = {
+        "bank": (BankSpec,),
+        "warm_start": (QuadraticPISpec, KoopmanSpec),
+        "search": (FiniteDifferenceSpec,),
+    }
+    for old, (table, new) in MOVED_LEARNER_KEYS.items():
+        assert any(new in model.model_fields for model in tables[table]), old

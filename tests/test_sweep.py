@@ -36,7 +36,7 @@ from ptirl.experiments.batch import (
     params_of,
 )
 from ptirl.experiments.protocol import build_stack
-from ptirl.experiments.scenario import Scenario
+from ptirl.experiments.scenario import Scenario, updated
 from ptirl.experiments.sweep import (
     InitialStateSpec,
     MinDeadlineSpec,
@@ -163,7 +163,7 @@ def test_batched_prox_step_equals_prox_step_lane_by_lane() -> None:
 
 
 def _data(sc: Scenario, sim: BatchSimulator, w0: np.ndarray) -> tuple[DataInputs, ReplayStack]:
-    res = R._design(sc.design, n_basis=sim.basis.size)
+    res = R.design_for(sc.design, n_basis=sim.basis.size)
     ctrl = replace(sim.template, game=replace(sim.template.game, lambda_x=jnp.asarray(1.0)))
     ctrl = replace(ctrl, critic=R.build_critic(sc, res), off_policy="full")
     stack = build_stack(
@@ -171,7 +171,7 @@ def _data(sc: Scenario, sim: BatchSimulator, w0: np.ndarray) -> tuple[DataInputs
         ctrl,
         jnp.asarray(w0),
         k=sc.design.stack_size,
-        n_windows=sc.learner.bank_windows,
+        n_windows=sc.learner.bank.windows,
         radius=1.0,
         rng=np.random.default_rng(0),
     )
@@ -220,7 +220,7 @@ def _reference(
         disturbance=sig(inputs.disturbance),
         t_final=t_final,
     )
-    status, reason, cut = R._check_trajectory(traj, sc.simulation.omega_radius)
+    status, reason, cut = R.check_trajectory(traj, sc.simulation.omega_radius)
     return cut, status, reason
 
 
@@ -252,7 +252,9 @@ def _compare(out: dict[str, np.ndarray], i: int, cut: Any, status: str, sc: Scen
 
 def test_batched_manipulator_runs_equal_simulate() -> None:
     """The paper's plant and signal family, three runs at two deadlines in one call."""
-    sc = Scenario.model_validate({"design": {"stack_size": 20}, "learner": {"bank_windows": 40}})
+    sc = Scenario.model_validate(
+        {"design": {"stack_size": 20}, "learner": {"bank": {"windows": 40}}}
+    )
     n_steps = 150
     sim = BatchSimulator(SimulatorConfig(scenario=sc, n_steps=n_steps, keep_trajectories=True))
     w0 = np.array([3.0, 0.5, 0.2, 0.1, 2.0, 0.1, 0.2, 0.4, 0.05, 0.3])
@@ -261,8 +263,8 @@ def test_batched_manipulator_runs_equal_simulate() -> None:
     fam = SignalFamilySpec(kind="random")
     att = sample_signal_params(fam, PaperAttack(), 3, rng)
     dist = sample_signal_params(fam, PaperDisturbance(), 3, rng)
-    r1 = R._design(sc.design, deadline=2.2, n_basis=10)
-    r2 = R._design(sc.design, deadline=10.0, n_basis=10)
+    r1 = R.design_for(sc.design, deadline=2.2, n_basis=10)
+    r2 = R.design_for(sc.design, deadline=10.0, n_basis=10)
     inputs = RunInputs(
         x0=np.array([[1.47, -1.155, 0.42, -0.315], [0.3, 0.2, -0.1, 0.4], [-0.5, 0.6, 0.2, 0.0]]),
         attack=att,
@@ -296,7 +298,7 @@ def test_a_run_that_leaves_omega_is_cut_like_ptirl_run(small: Scenario) -> None:
     one = np.ones((3, 1, 1))
     att = SignalParams(one * [[[30.0]], [[0.0]], [[30.0]]], 0.1 * one, 1.5 * one, np.zeros(3))
     zero = SignalParams(0 * one, one, 0 * one, np.zeros(3))
-    res = R._design(sc.design, n_basis=3)
+    res = R.design_for(sc.design, n_basis=3)
     inputs = RunInputs(
         x0=np.array([[0.5, -0.5], [0.1, 0.1], [0.6, 0.3]]),
         attack=att,
@@ -374,7 +376,7 @@ def test_sweep_statistics(grid: Any) -> None:
 def test_shared_bank_is_the_bank_retargeted(small: Scenario) -> None:
     """The shared protocol's stack at λx equals the bank measured at λx (what depends on
     T_p is only the targets, linearly in λx)."""
-    res = R._design(small.design, n_basis=3)
+    res = R.design_for(small.design, n_basis=3)
     shared = data_protocol(small, 1.0, shared=True, note=lambda s: None)
     direct = data_protocol(small, 1.0, shared=False, note=lambda s: None)
     np.testing.assert_array_equal(shared.omega, direct.omega)
@@ -601,9 +603,63 @@ def test_feasibility_figure_keeps_infeasible_marks_of_each_u_bar_apart() -> None
     plt.close(fig)
 
 
-def test_sweep_refuses_the_policy_search_with_a_clear_message(small: Scenario) -> None:
-    data = small.model_dump()
-    data["learner"]["policy_search_iterations"] = 2
-    sc = Scenario.model_validate(data)
-    with pytest.raises(R.ScenarioError, match="policy_search_iterations = 0"):
+@pytest.mark.parametrize(
+    ("learner", "key"),
+    [
+        ({"search": {"kind": "finite-difference", "iterations": 2}}, "learner.search.until"),
+        (
+            {"warm_start": {"kind": "koopman", "proceed_without_certificate": True}},
+            "learner.warm_start.policy_until",
+        ),
+    ],
+)
+def test_sweep_refuses_a_policy_acting_online_at_validation(
+    small: Scenario, learner: dict, key: str
+) -> None:
+    sc = updated(small, {"learner": learner})
+    with pytest.raises(ValueError, match="invalid sweep") as info:
+        load_sweep_from(sc)
+    msg = str(info.value)
+    assert key in msg
+    assert "\n" not in msg
+    with pytest.raises(R.ScenarioError, match=key):
         data_protocol(sc, sc.design.deadline, shared=False, note=lambda msg: None)
+
+
+def load_sweep_from(sc: Scenario) -> SweepSpec:
+    """``load_sweep`` of a scenario object (its validation, without a file)."""
+    from pydantic import ValidationError
+
+    from ptirl.experiments.scenario import format_validation_error
+
+    try:
+        return SweepSpec.model_validate({"scenario": sc})
+    except ValidationError as exc:
+        raise ValueError(f"invalid sweep: {format_validation_error(exc)}") from None
+
+
+def test_sweep_runs_the_policy_search_handed_to_the_critic_at_t0(small: Scenario) -> None:
+    """The search with ``until = 0``: the sweep folds the same stages as ``ptirl run``, so
+    its bank and weights are the preparation's, bit for bit."""
+    sc = updated(
+        small,
+        {
+            "learner": {
+                "search": {
+                    "kind": "finite-difference",
+                    "iterations": 2,
+                    "starts": 2,
+                    "horizon": 0.5,
+                    "dt": 0.01,
+                    "until": 0.0,
+                }
+            }
+        },
+    )
+    bank = data_protocol(sc, sc.design.deadline, shared=False, note=lambda msg: None)
+    prep = R.prepare_scenario(sc)
+    np.testing.assert_array_equal(bank.weights0, prep.weights)
+    np.testing.assert_array_equal(bank.omega, np.asarray(prep.stack.omega))
+    np.testing.assert_array_equal(bank.target0, np.asarray(prep.stack.target))
+    assert bank.data_time == prep.data_time
+    assert bank.weights0.tolist() != R.build_scenario(sc).weights.tolist()  # the search moved

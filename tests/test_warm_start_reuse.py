@@ -1,4 +1,4 @@
-"""One warm start shared by preparations with the same inputs (``runner.WarmStart``), the
+"""One warm start shared by preparations with the same inputs (``stages.WarmStart``), the
 warm start's own fit law, and a run measured against another deadline (``at_deadline``)."""
 
 from __future__ import annotations
@@ -10,23 +10,21 @@ import pytest
 
 from ptirl.experiments.runner import (
     ScenarioError,
-    _build,
     at_deadline,
+    build_scenario,
     compute_warm_start,
     prepare_scenario,
     run_prepared,
     warm_start_key,
 )
-from ptirl.experiments.scenario import Scenario
+from ptirl.experiments.scenario import Scenario, merged
 from tests_support import linear_scenario_dict
 
 
 def _scenario(**updates: dict[str, Any]) -> Scenario:
     d = linear_scenario_dict()
-    d["learner"].update(warm_start="quadratic-pi", warm_start_rounds=2)
-    for section, values in updates.items():
-        d[section].update(values)
-    return Scenario.model_validate(d)
+    d["learner"]["warm_start"] = {"kind": "quadratic-pi", "rounds": 2}
+    return Scenario.model_validate(merged(d, updates))
 
 
 def _same_preparation(a: Any, b: Any) -> None:
@@ -69,11 +67,12 @@ def test_the_warm_start_alone_is_the_preparation_s_bit_for_bit() -> None:
     assert "2 policy-iteration rounds with λx = 0" in messages[0]
     _same_preparation(full, prepare_scenario(sc, warm_start=alone))
     # the warm start moved the weights from W0: the comparison is not of two untouched starts
-    assert not np.allclose(alone.weights, _build(sc).weights)
+    assert not np.allclose(alone.weights, build_scenario(sc).weights)
 
 
 @pytest.mark.parametrize(
-    "learner", [{"warm_start": "none"}, {"data": "online", "warm_start": "quadratic-pi"}]
+    "learner",
+    [{"warm_start": {"kind": "none"}}, {"data": "online", "warm_start": {"kind": "quadratic-pi"}}],
 )
 def test_the_warm_start_alone_needs_a_bank_warm_start(learner: dict[str, Any]) -> None:
     with pytest.raises(ScenarioError, match="compute_warm_start needs"):
@@ -88,13 +87,17 @@ def test_the_warm_start_does_not_depend_on_the_online_law() -> None:
     assert warm_start_key(_scenario()) == warm_start_key(
         _scenario(learner={"law": "gradient", "gain": 100.0}, game={"lambda_x": 2.0})
     )
+    # nor on the steps after it: the search and the later banks' ball
+    later = {"bank": {"radius": 0.5}, "search": {"kind": "finite-difference", "iterations": 3}}
+    assert warm_start_key(_scenario()) == warm_start_key(_scenario(learner=later))
 
 
 @pytest.mark.parametrize(
     "changed",
     [
-        {"learner": {"bank_windows": 61}},
-        {"learner": {"warm_start_rounds": 1}},
+        {"learner": {"bank": {"windows": 61}}},
+        {"learner": {"warm_start": {"rounds": 1}}},
+        {"learner": {"warm_start": {"radius": 0.5}}},
         {"design": {"deadline": 2.0}, "simulation": {"horizon": 2.0}},  # the fit law's α_c
         {"game": {"Qx": [2.0, 1.0]}},
         {"simulation": {"dt": 5e-4}},
@@ -110,7 +113,7 @@ def test_a_warm_start_from_other_inputs_is_refused(changed: dict[str, Any]) -> N
 
 def test_seed_is_part_of_the_key() -> None:
     d = linear_scenario_dict()
-    d["learner"].update(warm_start="quadratic-pi")
+    d["learner"]["warm_start"] = {"kind": "quadratic-pi"}
     a = Scenario.model_validate(d)
     d["seed"] = 12345
     assert warm_start_key(a) != warm_start_key(Scenario.model_validate(d))
@@ -119,8 +122,9 @@ def test_seed_is_part_of_the_key() -> None:
 def test_a_warm_start_for_a_scenario_without_one_is_refused() -> None:
     warm = prepare_scenario(_scenario()).reusable_warm_start
     with pytest.raises(ScenarioError, match="only the 'quadratic-pi' warm start"):
-        prepare_scenario(_scenario(learner={"warm_start": "none"}), warm_start=warm)
-    assert prepare_scenario(_scenario(learner={"warm_start": "none"})).reusable_warm_start is None
+        prepare_scenario(_scenario(learner={"warm_start": {"kind": "none"}}), warm_start=warm)
+    none = _scenario(learner={"warm_start": {"kind": "none"}})
+    assert prepare_scenario(none).reusable_warm_start is None
 
 
 def test_at_deadline_measures_the_same_run_at_another_deadline() -> None:

@@ -1,4 +1,4 @@
-"""``learner.warm_start = "koopman"`` in a scenario: certificate, data time, initial policy."""
+"""``[learner.warm_start] kind = "koopman"`` in a scenario: certificate, data time, policy."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from tests_support import linear_scenario_dict
 
 def test_linear_plant_koopman_warm_start_runs_and_reports_its_certificate() -> None:
     d = linear_scenario_dict()
-    d["learner"].update({"warm_start": "koopman", "koopman_trajectories": 10})
+    d["learner"]["warm_start"] = {"kind": "koopman", "trajectories": 10}
     res = run_scenario(Scenario.model_validate(d))
     assert res.status == "ok"
     ws = res.metrics["warm_start"]
@@ -26,16 +26,15 @@ def test_manipulator_certificate_failure_stops_before_simulation_unless_asked() 
     d = json.loads(BUILTIN["paper-tp2.2"].model_dump_json())
     d["learner"].update(
         {
-            "warm_start": "koopman",
-            "koopman_trajectories": 20,
+            "warm_start": {"kind": "koopman", "trajectories": 20},
             "policy_iterations": 0,
-            "bank_windows": 200,
+            "bank": {"windows": 200, "radius": 2.0},
         }
     )
     d["simulation"].update({"horizon": 2.2})
     with pytest.raises(ScenarioError, match="proceed_without_certificate"):
         run_scenario(Scenario.model_validate(d))
-    d["learner"]["proceed_without_certificate"] = True
+    d["learner"]["warm_start"]["proceed_without_certificate"] = True
     res = run_scenario(Scenario.model_validate(d))
     assert res.metrics["warm_start"]["certificate_holds"] is False
     assert res.metrics["u_bound_respected"]

@@ -24,10 +24,9 @@ def linear_scenario_dict() -> dict[str, Any]:
         },
         "design": {"deadline": 1.0, "stack_size": 20},
         "learner": {
-            "warm_start": "none",
+            "warm_start": {"kind": "none", "radius": 1.0},
             "policy_iterations": 0,
-            "bank_windows": 60,
-            "warm_start_radius": 1.0,
+            "bank": {"windows": 60},
             "probe_amplitude": 0.01,
         },
         "simulation": {"x0": [0.5, -0.5], "horizon": 1.0},

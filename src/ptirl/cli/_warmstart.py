@@ -26,7 +26,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--force", action="store_true", help="overwrite an existing results directory")
     p.add_argument(
-        "--radius", type=float, default=None, help="Ω radius [default: learner.warm_start_radius]"
+        "--radius", type=float, default=None, help="Ω radius [default: learner.warm_start.radius]"
     )
     p.add_argument("--n-traj", type=int, default=40, help="excitation trajectories [default: 40]")
     p.add_argument(
@@ -43,34 +43,32 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def _run_warmstart(args: argparse.Namespace) -> int:
     from ptirl.experiments import runner
-    from ptirl.experiments.scenario import load_scenario
+    from ptirl.experiments.scenario import load_scenario, updated
     from ptirl.results import ManifestStart, check_writable, write_json, write_results
 
     sc = load_scenario(args.scenario)
     manifest = ManifestStart("warmstart", {"scenario": sc.model_dump(mode="json")}, seed=sc.seed)
     out = Path(args.out) if args.out else Path("warmstart") / sc.name
     check_writable(out, force=args.force)
-    radius = sc.learner.warm_start_radius if args.radius is None else args.radius
-    plant = runner.build_plant(sc)
-    basis = runner.build_basis(sc, plant.n_state)
-    res = runner._design(sc.design, n_basis=basis.size)
-    game = runner.build_game(sc, plant, res.lambda_x)
+    radius = sc.learner.warm_start.radius if args.radius is None else args.radius
+    built = runner.build_scenario(sc)
+    plant, basis = built.plant, built.basis
+    game = runner.build_game(sc, plant, built.design.lambda_x)  # the design's λx
     print(
         f"[ptirl] Koopman warm start for {sc.name}: {args.n_traj} trajectories of "
         f"{args.horizon:g} s in ‖x‖ <= {radius:g}",
         file=sys.stderr,
         flush=True,
     )
-    learner = sc.learner.model_copy(
-        update={
-            "warm_start_radius": radius,
-            "koopman_trajectories": args.n_traj,
-            "koopman_horizon": args.horizon,
-            "proceed_without_certificate": args.proceed_without_certificate,
-        }
-    )
+    koopman = {
+        "kind": "koopman",
+        "radius": radius,
+        "trajectories": args.n_traj,
+        "horizon": args.horizon,
+        "proceed_without_certificate": args.proceed_without_certificate,
+    }
     ws = runner.koopman_for_scenario(
-        sc.model_copy(update={"learner": learner}),
+        updated(sc, {"learner": {"warm_start": koopman}}),
         plant,
         basis,
         game,

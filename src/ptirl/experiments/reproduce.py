@@ -33,7 +33,7 @@ What is run
       closed-loop cost of controlled experiments (:mod:`ptirl.learner.search`), and the
       searched policy acts for the whole run. A fourth, ``"deadline-search"``, is the same
       search with the design's deadline priced in its objective
-      (``learner.policy_search_deadline_weight`` = :data:`DEADLINE_WEIGHT`); the baselines,
+      (``learner.search.deadline_weight`` = :data:`DEADLINE_WEIGHT`); the baselines,
       which have no deadline, keep the plain search there.
     * At ``T_p = 2.2``, the policy at the start of the online run of each protocol with the
       critic switched off (what online learning adds; not for ``"policy-search"``, whose
@@ -99,7 +99,15 @@ from ptirl.experiments.runner import (
     run_key,
     run_prepared,
 )
-from ptirl.experiments.scenario import BUILTIN, Scenario, updated
+from ptirl.experiments.scenario import (
+    BUILTIN,
+    FiniteDifferenceSpec,
+    KoopmanSpec,
+    NoWarmStartSpec,
+    Scenario,
+    merged,
+    updated,
+)
 
 if TYPE_CHECKING:
     from ptirl.results import ManifestStart
@@ -171,17 +179,17 @@ BASELINES: dict[str, dict[str, dict[str, Any]]] = {
         "learner": {
             "law": "fixed_time",
             "gain": FIXED_TIME_GAIN,
-            "policy_search_deadline_weight": 0.0,
+            "search": {"deadline_weight": 0.0},
         },
         "game": {"lambda_x": FIXED_TIME_LAMBDA_X},
     },
     "adp-irl": {
-        "learner": {"law": "gradient", "gain": GRADIENT_GAIN, "policy_search_deadline_weight": 0.0},
+        "learner": {"law": "gradient", "gain": GRADIENT_GAIN, "search": {"deadline_weight": 0.0}},
         "game": {"lambda_x": 0.0},
     },
 }
 #: Weight β of the deadline term of the ``deadline-search`` protocol
-#: (``learner.policy_search_deadline_weight``): the round number of the first deadline-term
+#: (``learner.search.deadline_weight``): the round number of the first deadline-term
 #: probe (research/deadline_search.py, a hinge), kept for this form before it was measured.
 #: docs/results.md shows β = 3, 10, 30 and 100.
 DEADLINE_WEIGHT = 10.0
@@ -337,7 +345,7 @@ PROTOCOLS: dict[str, Protocol] = {
         "on 16 controlled 4 s experiments from Ω, no f) on the same quadratic basis; the "
         "searched policy acts for the whole run while the online critic learns alongside, "
         "because the critic's own fixed point is a worse policy (docs/results.md)",
-        {"policy_iterations": 0, "policy_search_iterations": 100},
+        {"policy_iterations": 0, "search": {"kind": "finite-difference", "iterations": 100}},
     ),
     "deadline-search": Protocol(
         "deadline-search",
@@ -349,8 +357,11 @@ PROTOCOLS: dict[str, Protocol] = {
         "`policy-search`'s. The baselines have no deadline and keep the plain search",
         {
             "policy_iterations": 0,
-            "policy_search_iterations": 100,
-            "policy_search_deadline_weight": DEADLINE_WEIGHT,
+            "search": {
+                "kind": "finite-difference",
+                "iterations": 100,
+                "deadline_weight": DEADLINE_WEIGHT,
+            },
         },
     ),
 }
@@ -372,7 +383,7 @@ HEADLINE_PROTOCOL = "warm-start"
 MULTI_IC_PROTOCOLS = (HEADLINE_PROTOCOL, "deadline-search")
 
 #: Coarser settings of ``--quick`` (CI smoke test): the numbers are not the reproduction's.
-QUICK_LEARNER = {"bank_windows": 250, "warm_start_rounds": 1}
+QUICK_LEARNER = {"bank": {"windows": 250}, "warm_start": {"rounds": 1}}
 QUICK_PI_ROUNDS = 1
 QUICK_SEARCH_ITERATIONS = 8
 QUICK_SIMULATION = {"horizon": 10.0, "dt": 2e-3}
@@ -381,12 +392,16 @@ QUICK_SIMULATION = {"horizon": 10.0, "dt": 2e-3}
 #: name -> (scenario updates by section, what changes).
 VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     "paper literal (W0 = 0, no warm start, no PI)": {
-        "learner": {"warm_start": "none", "policy_iterations": 0, "initial_weights": "zero"}
+        "learner": {
+            "warm_start": {"kind": "none"},
+            "policy_iterations": 0,
+            "initial_weights": "zero",
+        }
     },
     "paper literal, online recording while t <= T_E": {
         "learner": {
             "data": "online",
-            "warm_start": "none",
+            "warm_start": {"kind": "none"},
             "policy_iterations": 0,
             "initial_weights": "zero",
         }
@@ -399,7 +414,7 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     "offline-pi, 6 PI rounds": {"learner": {"policy_iterations": 6}},
     "offline-pi, no probing": {"learner": {"probe_amplitude": 0.0}},
     "offline-pi, no off-policy correction": {"learner": {"off_policy": "off"}},
-    "offline-pi, bank radius 1": {"learner": {"bank_radius": 1.0}},
+    "offline-pi, bank radius 1": {"learner": {"bank": {"radius": 1.0}}},
     "offline-pi, α_c from the stack's σ_min": {"learner": {"sigma_min_source": "stack"}},
     "warm-start, quadratic + quartic basis": {
         "learner": {"policy_iterations": 0},
@@ -422,19 +437,21 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     },
     # why the searched policy keeps acting: the online critic's own fixed point
     "policy-search, handed to the online critic at t = 0 (policy_search_until = 0)": {
-        "learner": {**PROTOCOLS["policy-search"].learner, "policy_search_until": 0.0}
+        "learner": {
+            **PROTOCOLS["policy-search"].learner,
+            "search": {**PROTOCOLS["policy-search"].learner["search"], "until": 0.0},
+        }
     },
     # App. B: the Koopman warm start on the manipulator does not certify (2‖P‖c_K > λ_min(Q),
     # `ptirl warmstart paper-tp2.2`), so these proceed without the certificate and say so
     "Koopman warm start (App. B, uncertified), no PI": {
         "learner": {
-            "warm_start": "koopman",
+            "warm_start": {"kind": "koopman", "proceed_without_certificate": True},
             "policy_iterations": 0,
-            "proceed_without_certificate": True,
         }
     },
     "Koopman warm start (App. B, uncertified), then offline PI": {
-        "learner": {"warm_start": "koopman", "proceed_without_certificate": True}
+        "learner": {"warm_start": {"kind": "koopman", "proceed_without_certificate": True}}
     },
 }
 
@@ -452,14 +469,14 @@ def scenario_for(deadline: float, protocol: str, *, quick: bool = False, seed: i
     data = base.model_dump()
     data["name"] = f"{base.name}-{protocol}" + ("-quick" if quick else "")
     data["seed"] = seed
-    data["learner"].update(PROTOCOLS[protocol].learner)
+    data = merged(data, {"learner": PROTOCOLS[protocol].learner})
     data["basis"].update(PROTOCOLS[protocol].basis)
     if quick:
-        data["learner"].update(QUICK_LEARNER)
+        data = merged(data, {"learner": QUICK_LEARNER})
         if data["learner"]["policy_iterations"] > 0:
             data["learner"]["policy_iterations"] = QUICK_PI_ROUNDS
-        if data["learner"]["policy_search_iterations"] > 0:
-            data["learner"]["policy_search_iterations"] = QUICK_SEARCH_ITERATIONS
+        if data["learner"]["search"]["kind"] != "none":
+            data["learner"]["search"]["iterations"] = QUICK_SEARCH_ITERATIONS
         data["simulation"].update(QUICK_SIMULATION)
     return Scenario.model_validate(data)
 
@@ -472,7 +489,10 @@ def baseline_scenario(
     if method not in BASELINES:
         raise ValueError(f"method = {method!r}; the baselines are {', '.join(BASELINES)}")
     sc = scenario_for(BASELINE_DEADLINE, protocol, quick=quick, seed=seed)
-    return updated(sc, {**BASELINES[method], "name": f"{sc.name}-{method}"})
+    update = dict(BASELINES[method])
+    if sc.learner.search.kind == "none":  # no search: no deadline term to switch off
+        update["learner"] = {k: v for k, v in update["learner"].items() if k != "search"}
+    return updated(sc, {**update, "name": f"{sc.name}-{method}"})
 
 
 def initial_states(
@@ -1267,12 +1287,13 @@ def _variant_row(
     if b.norm_powers:
         basis += " + " + " + ".join(f"‖x‖^{p:g}" for p in b.norm_powers) + f" (ε = {b.norm_eps:g})"
     data = (
-        f"bank: {lrn.bank_windows} windows in ‖x‖ ≤ {lrn.bank_radius:g}, off-policy "
+        f"bank: {lrn.bank.windows} windows in ‖x‖ ≤ {lrn.bank.radius:g}, off-policy "
         f"{lrn.off_policy}"
         if lrn.data == "bank"
         else f"online recording ({lrn.recording}) while t ≤ T_E"
     )
     m = result.metrics if result is not None else {}
+    ws = lrn.warm_start
     return {
         "name": name,
         "basis": basis,
@@ -1280,11 +1301,10 @@ def _variant_row(
         "pi_rounds": lrn.policy_iterations if lrn.data == "bank" else 0,
         "warm_start": (
             f"none ({_w0_text(lrn.initial_weights)})"
-            if lrn.warm_start == "none" or lrn.data != "bank"
-            else f"koopman ({lrn.koopman_trajectories} trajectories of {lrn.koopman_horizon:g} s)"
-            if lrn.warm_start == "koopman"
-            else f"{lrn.warm_start} ({lrn.warm_start_rounds} rounds from "
-            f"{_w0_text(lrn.initial_weights)})"
+            if isinstance(ws, NoWarmStartSpec) or lrn.data != "bank"
+            else f"koopman ({ws.trajectories} trajectories of {ws.horizon:g} s)"
+            if isinstance(ws, KoopmanSpec)
+            else f"{ws.kind} ({ws.rounds} rounds from {_w0_text(lrn.initial_weights)})"
         ),
         "probing": f"{lrn.probe_amplitude:g}",
         "status": "failed" if result is None else result.status,
@@ -1324,7 +1344,7 @@ def _applies_fixed_policy(sc: Scenario) -> bool:
     """True when a fixed policy acts for the whole run (the searched one), so the frozen-critic
     run would repeat the online run."""
     lrn = sc.learner
-    return lrn.policy_search_iterations > 0 and lrn.policy_search_until is None
+    return isinstance(lrn.search, FiniteDifferenceSpec) and lrn.search.until is None
 
 
 def _deadline_task(
@@ -1972,7 +1992,7 @@ def reproduce(
         "dt": base.simulation.dt,
         "r_x": base.simulation.r_x,
         "u_bar": list(base.game.u_bar),
-        "bank_windows": base.learner.bank_windows,
+        "bank_windows": base.learner.bank.windows,
         "variants_run": variants,
         "jobs": jobs,
         "seed": seed,
@@ -2008,8 +2028,8 @@ def _variant_scenario(
 ) -> Scenario:
     base = scenario_for(2.2, "offline-pi", quick=quick, seed=seed)
     sc = updated(base, {**update, "name": f"{base.name}-variant"})
-    if quick and sc.learner.policy_search_iterations > 0:
-        sc = updated(sc, {"learner": {"policy_search_iterations": QUICK_SEARCH_ITERATIONS}})
+    if quick and isinstance(sc.learner.search, FiniteDifferenceSpec):
+        sc = updated(sc, {"learner": {"search": {"iterations": QUICK_SEARCH_ITERATIONS}}})
     return sc
 
 
@@ -2708,7 +2728,7 @@ def _deadline_search_note(repro: Reproduction) -> str | None:
     after = np.linalg.norm(tr.x, axis=1)[tr.t >= 2.2]
     peak = float(np.max(after)) if after.size else float("nan")
     entry = rec.row["entry_time"]
-    weight = PROTOCOLS["deadline-search"].learner["policy_search_deadline_weight"]
+    weight = PROTOCOLS["deadline-search"].learner["search"]["deadline_weight"]
     return (
         "Claim 3 under the named variant `deadline-search` (the measured search with the "
         f"deadline term {weight:g} ∫_{{T_p}}^{{4 s}} log(1 + ‖x‖²/r_x²) dt in its objective, "
@@ -2760,7 +2780,7 @@ def _baseline_note(repro: Reproduction) -> str:
             behind.append(protocol)
     lam = float(repro.designs[2.2].lambda_x)
     # behind under policy iteration / online learning, or behind under the policy search
-    searched = [p for p in behind if PROTOCOLS[p].learner.get("policy_search_iterations", 0)]
+    searched = [p for p in behind if "search" in PROTOCOLS[p].learner]
     bellman = [p for p in behind if p not in searched]
     return (
         "Claims 7 and 8: the baselines learn their own costs (fixed-time IRL λx = "

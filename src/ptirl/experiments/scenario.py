@@ -15,7 +15,7 @@ import math
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 import numpy as np
 import tomli_w
@@ -204,8 +204,144 @@ class BasisSpec(BaseModel):
     norm_eps: PosFloat = Field(0.03, description="smoothing ε of norm_powers [state units]")
 
 
+class NoWarmStartSpec(BaseModel):
+    """``kind = "none"``: the online run starts from ``learner.initial_weights`` as they are."""
+
+    model_config = _CFG
+    kind: Literal["none"] = Field("none", description="no warm start")
+    radius: PosFloat = Field(
+        1.0, description='the ball in which initial_weights = "damping" is fitted'
+    )
+
+
+class QuadraticPISpec(BaseModel):
+    """``kind = "quadratic-pi"``: policy iteration from data on the game with λx = 0, whose
+    value the quadratic basis represents; then the design's λx takes over."""
+
+    model_config = _CFG
+    kind: Literal["quadratic-pi"] = Field(
+        "quadratic-pi", description="policy iteration with λx = 0 on data banks"
+    )
+    rounds: Annotated[int, Field(ge=1, le=100)] = Field(
+        3, description="policy-iteration rounds, in [1, 100]"
+    )
+    radius: PosFloat = Field(
+        1.0,
+        description='bank initial states uniform in this ball (initial_weights = "damping" '
+        "is fitted in it too)",
+    )
+
+
+class KoopmanSpec(BaseModel):
+    """``kind = "koopman"`` (App. B): EDMD predictor, lifted LQR and its certificate on the
+    ball of ``radius``; the weights fit ψᵀPψ and the Koopman feedback acts until
+    ``policy_until``."""
+
+    model_config = _CFG
+    kind: Literal["koopman"] = Field("koopman", description="App. B's Koopman warm start")
+    radius: PosFloat = Field(
+        1.0,
+        description='the certificate\'s ball Ω (initial_weights = "damping" is fitted in it too)',
+    )
+    trajectories: Annotated[int, Field(ge=2, le=10000)] = Field(
+        40, description="excitation trajectories measured, in [2, 10000]"
+    )
+    horizon: PosFloat = Field(1.0, description="length of each excitation trajectory [s]")
+    policy_until: Annotated[float, Field(ge=0)] | None = Field(
+        None,
+        description="the warm-start feedback is applied while t < this [s]; default (unset): "
+        "design.informativity_time",
+    )
+    proceed_without_certificate: bool = Field(
+        False, description="run even if App. B's certificate does not hold (it is reported)"
+    )
+
+
+#: ``[learner.warm_start]``: the admissible start before learning, by ``kind``.
+WarmStartSpec = Annotated[
+    NoWarmStartSpec | QuadraticPISpec | KoopmanSpec, Field(discriminator="kind")
+]
+
+
+class NoSearchSpec(BaseModel):
+    """``kind = "none"``: no policy search."""
+
+    model_config = _CFG
+    kind: Literal["none"] = Field("none", description="no policy search")
+
+
+class FiniteDifferenceSpec(BaseModel):
+    """``kind = "finite-difference"``: measured-cost policy search (ptirl.learner.search),
+    L-BFGS-B on central differences of the closed-loop cost of controlled experiments, after
+    the warm start and the policy-iteration rounds; the searched policy is then applied (see
+    ``until``)."""
+
+    model_config = _CFG
+    kind: Literal["finite-difference"] = Field(
+        "finite-difference", description="measured-cost search on central differences"
+    )
+    iterations: Annotated[int, Field(ge=1, le=1000)] = Field(
+        description="L-BFGS-B iterations at most, in [1, 1000] (required)"
+    )
+    starts: Annotated[int, Field(ge=1, le=1000)] = Field(
+        16,
+        description="experiments per cost measurement, from initial states uniform in the "
+        "ball of learner.bank.radius; in [1, 1000]",
+    )
+    horizon: PosFloat = Field(4.0, description="length of each experiment [s]")
+    dt: PosFloat = Field(0.004, description="RK4 step of the experiments, input held per step [s]")
+    step: PosFloat = Field(0.05, description="central-difference step [weight units]")
+    deadline_weight: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
+        0.0,
+        description="weight β of the measured deadline term β ∫_{T_p}^{H} log(1 + ‖x‖²/r_x²) "
+        "dt added to each experiment's cost (T_p = design.deadline, r_x = simulation.r_x, "
+        "H = horizon; empty when T_p >= H); 0 = the game's cost only (the paper's "
+        "objective); finite, >= 0",
+    )
+    until: Annotated[float, Field(ge=0)] | None = Field(
+        None,
+        description="the searched policy acts while t < this [s] and the online critic learns "
+        "alongside; then the critic's policy acts; default (unset): the whole run",
+    )
+
+
+#: ``[learner.search]``: the measured-cost policy search, by ``kind``.
+SearchSpec = Annotated[NoSearchSpec | FiniteDifferenceSpec, Field(discriminator="kind")]
+
+
+class BankSpec(BaseModel):
+    """``[learner.bank]``: the data banks measured before online learning across Ω (App. B)."""
+
+    model_config = _CFG
+    windows: Annotated[int, Field(ge=1, le=MAX_WINDOWS)] = Field(
+        600, description="windows measured per bank, in [1, 100000] and >= design.stack_size"
+    )
+    radius: PosFloat = Field(2.0, description="initial states uniform in this ball")
+
+
+#: The flat keys of the learner before its sub-tables: old key -> (sub-table, new key).
+MOVED_LEARNER_KEYS: dict[str, tuple[str, str]] = {
+    "bank_windows": ("bank", "windows"),
+    "bank_radius": ("bank", "radius"),
+    "warm_start_rounds": ("warm_start", "rounds"),
+    "warm_start_radius": ("warm_start", "radius"),
+    "koopman_trajectories": ("warm_start", "trajectories"),
+    "koopman_horizon": ("warm_start", "horizon"),
+    "koopman_policy_until": ("warm_start", "policy_until"),
+    "proceed_without_certificate": ("warm_start", "proceed_without_certificate"),
+    "policy_search_iterations": ("search", "iterations"),
+    "policy_search_starts": ("search", "starts"),
+    "policy_search_horizon": ("search", "horizon"),
+    "policy_search_dt": ("search", "dt"),
+    "policy_search_step": ("search", "step"),
+    "policy_search_deadline_weight": ("search", "deadline_weight"),
+    "policy_search_until": ("search", "until"),
+}
+
+
 class LearnerSpec(BaseModel):
-    """The critic law and the data protocol (data bank or online recording, warm start)."""
+    """The critic law and the data protocol (data bank or online recording, warm start,
+    policy iteration, policy search); ``ptirl.experiments.stages`` turns it into stages."""
 
     model_config = _CFG
     law: Literal["predefined_time", "fixed_time", "gradient"] = Field(
@@ -223,80 +359,14 @@ class LearnerSpec(BaseModel):
     )
     data: Literal["bank", "online"] = Field(
         "bank",
-        description='"bank": windows measured before online learning across Ω (App. B); '
-        '"online": windows recorded along the run while t <= T_E',
-    )
-    bank_windows: Annotated[int, Field(ge=1, le=MAX_WINDOWS)] = Field(
-        600, description="bank: windows measured, in [1, 100000] and >= design.stack_size"
-    )
-    bank_radius: PosFloat = Field(2.0, description="bank: initial states uniform in this ball")
-    warm_start: Literal["none", "quadratic-pi", "koopman"] = Field(
-        "quadratic-pi",
-        description='admissible start before learning: "none" (use initial_weights as they are), '
-        '"quadratic-pi" (policy iteration from data on the game with λx = 0, whose value the '
-        'quadratic basis represents; then the design\'s λx takes over) or "koopman" (App. B: '
-        "EDMD predictor, lifted LQR and its certificate on the ball of warm_start_radius; the "
-        "weights fit ψᵀPψ and the Koopman feedback acts until koopman_policy_until)",
-    )
-    koopman_trajectories: Annotated[int, Field(ge=2, le=10000)] = Field(
-        40, description="koopman: excitation trajectories measured, in [2, 10000]"
-    )
-    koopman_horizon: PosFloat = Field(
-        1.0, description="koopman: length of each excitation trajectory [s]"
-    )
-    koopman_policy_until: Annotated[float, Field(ge=0)] | None = Field(
-        None,
-        description="koopman: the warm-start feedback is applied while t < this [s]; "
-        "default (unset): design.informativity_time",
-    )
-    proceed_without_certificate: bool = Field(
-        False,
-        description="koopman: run even if App. B's certificate does not hold (it is reported)",
-    )
-    warm_start_rounds: Annotated[int, Field(ge=1, le=100)] = Field(
-        3, description="quadratic-pi: policy-iteration rounds, in [1, 100]"
-    )
-    warm_start_radius: PosFloat = Field(
-        1.0, description="quadratic-pi: bank initial states uniform in this ball"
+        description='"bank": windows measured before online learning across Ω (App. B; '
+        '[learner.bank]); "online": windows recorded along the run while t <= T_E (the warm '
+        "start, policy iteration and search then do not run)",
     )
     policy_iterations: Annotated[int, Field(ge=0, le=100)] = Field(
         3,
         description="offline rounds {bank under the current policy -> critic} with the design's "
         "λx, after the warm start and before the run; in [0, 100]",
-    )
-    policy_search_iterations: Annotated[int, Field(ge=0, le=1000)] = Field(
-        0,
-        description="measured-cost policy search (ptirl.learner.search): L-BFGS-B iterations on "
-        "the closed-loop cost of controlled experiments, after the warm start and the "
-        "policy-iteration rounds; the searched policy is then applied (see "
-        "policy_search_until); 0 = off; in [0, 1000]",
-    )
-    policy_search_starts: Annotated[int, Field(ge=1, le=1000)] = Field(
-        16,
-        description="policy search: experiments per cost measurement, from initial states "
-        "uniform in the ball of bank_radius; in [1, 1000]",
-    )
-    policy_search_horizon: PosFloat = Field(
-        4.0, description="policy search: length of each experiment [s]"
-    )
-    policy_search_dt: PosFloat = Field(
-        0.004,
-        description="policy search: RK4 step of the experiments, input held per step [s]",
-    )
-    policy_search_step: PosFloat = Field(
-        0.05, description="policy search: central-difference step [weight units]"
-    )
-    policy_search_deadline_weight: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
-        0.0,
-        description="policy search: weight β of the measured deadline term "
-        "β ∫_{T_p}^{H} log(1 + ‖x‖²/r_x²) dt added to each experiment's cost (T_p = "
-        "design.deadline, r_x = simulation.r_x, H = policy_search_horizon; empty when "
-        "T_p >= H); 0 = the game's cost only (the paper's objective); finite, >= 0",
-    )
-    policy_search_until: Annotated[float, Field(ge=0)] | None = Field(
-        None,
-        description="policy search: the searched policy acts while t < this [s] and the online "
-        "critic learns alongside; then the critic's policy acts; default (unset): the whole run",
     )
     probe_amplitude: Annotated[float, Field(ge=0)] = Field(
         0.5, description="probing amplitude on the policy pre-activation (dimensionless)"
@@ -315,10 +385,39 @@ class LearnerSpec(BaseModel):
     initial_weights: Literal["zero", "damping"] | list[float] = Field(
         "zero",
         description='initial critic weights: "zero", "damping" (the weights of ‖Πx‖², Π the '
-        "projector onto the range of g(0): on a mechanical plant, damping injection through "
-        "the known input map, ptirl.learner.damping_weights; the paper scenarios' start) or "
-        "a list of N numbers",
+        "projector onto the range of g(0), fitted in the ball of learner.warm_start.radius: "
+        "on a mechanical plant, damping injection through the known input map, "
+        "ptirl.learner.damping_weights; the paper scenarios' start) or a list of N numbers",
     )
+    bank: BankSpec = Field(default_factory=BankSpec, description="the data banks (data = bank)")
+    warm_start: WarmStartSpec = Field(
+        default_factory=QuadraticPISpec,
+        description='admissible start before learning: kind = "none" | "quadratic-pi" | "koopman"',
+    )
+    search: SearchSpec = Field(
+        default_factory=NoSearchSpec,
+        description='measured-cost policy search: kind = "none" | "finite-difference"',
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved_keys(cls, data: Any) -> Any:
+        """An old flat key (``policy_search_iterations``) names its new place, in one line."""
+        if not isinstance(data, Mapping):
+            return data
+        moved = []
+        for key in data:
+            if key in MOVED_LEARNER_KEYS:
+                table, new = MOVED_LEARNER_KEYS[key]
+                moved.append(f"learner.{key} moved to [learner.{table}] {new}")
+        for key in ("warm_start", "search"):
+            if isinstance(data.get(key), str):
+                moved.append(
+                    f"learner.{key} = {data[key]!r} moved to [learner.{key}] kind = {data[key]!r}"
+                )
+        if moved:
+            raise PydanticCustomError("moved_key", "{msg}", {"msg": "; ".join(moved)})
+        return data
 
 
 class SimulationSpec(BaseModel):
@@ -388,22 +487,22 @@ class Scenario(BaseModel):
             problems.append(
                 f"design.stack_size = {p.stack_size}; allowed: at most {MAX_WINDOWS} in a scenario"
             )
-        if lrn.data == "bank" and lrn.bank_windows < p.stack_size:
+        if lrn.data == "bank" and lrn.bank.windows < p.stack_size:
             problems.append(
-                f"learner.bank_windows = {lrn.bank_windows} is below design.stack_size = "
+                f"learner.bank.windows = {lrn.bank.windows} is below design.stack_size = "
                 f"{p.stack_size}"
             )
-        if lrn.policy_search_iterations > 0:
+        if isinstance(lrn.search, FiniteDifferenceSpec):
             if lrn.data != "bank":
                 problems.append(
-                    "learner.policy_search_iterations > 0 needs learner.data = 'bank' "
+                    "learner.search.kind = 'finite-difference' needs learner.data = 'bank' "
                     "(the search's experiments run before the online run, like the bank)"
                 )
             problems += _whole_steps(
-                "learner.policy_search_horizon",
-                lrn.policy_search_horizon,
-                "learner.policy_search_dt",
-                lrn.policy_search_dt,
+                "learner.search.horizon",
+                lrn.search.horizon,
+                "learner.search.dt",
+                lrn.search.dt,
             )
         if problems:
             raise PydanticCustomError(
@@ -437,16 +536,39 @@ def _paper(deadline: float) -> Scenario:
 BUILTIN: dict[str, Scenario] = {s.name: s for s in (_paper(2.2), _paper(10.0))}
 
 
-def _model_at(path: tuple[Any, ...]) -> type[BaseModel] | None:
-    """The schema model that the key path ``path`` (field names) leads to, if any."""
-    model: type[BaseModel] = Scenario
-    for part in path:
-        info = model.model_fields.get(str(part))
-        ann = info.annotation if info is not None else None
-        if not (isinstance(ann, type) and issubclass(ann, BaseModel)):
-            return None
-        model = ann
-    return model
+def _members(ann: Any) -> dict[str, type[BaseModel]]:
+    """The members of a discriminated union of models, by their ``kind`` tag (else empty)."""
+    out = {}
+    for arg in get_args(ann):
+        if isinstance(arg, type) and issubclass(arg, BaseModel) and "kind" in arg.model_fields:
+            out[str(arg.model_fields["kind"].default)] = arg
+    return out
+
+
+def _walk(raw: tuple[Any, ...]) -> tuple[tuple[Any, ...], type[BaseModel] | None]:
+    """The user's key path of a pydantic error location (union tags such as
+    ``'koopman'`` or ``'list[float]'`` dropped) and the schema model it ends in, if any."""
+    model: type[BaseModel] | None = Scenario
+    loc: list[Any] = []
+    parts = list(raw)
+    while parts:
+        part = parts.pop(0)
+        info = model.model_fields.get(str(part)) if model is not None else None
+        if info is None:
+            if isinstance(part, int) or str(part).isidentifier():
+                loc.append(part)
+            model = None
+            continue
+        loc.append(part)
+        ann = info.annotation
+        members = _members(ann)
+        if members:
+            model = members.get(str(parts.pop(0))) if parts and str(parts[0]) in members else None
+        elif isinstance(ann, type) and issubclass(ann, BaseModel):
+            model = ann
+        else:
+            model = None
+    return tuple(loc), model
 
 
 def _shown(value: Any, limit: int = 60) -> str:
@@ -465,15 +587,19 @@ def format_validation_error(exc: ValidationError) -> str:
     for err in exc.errors():
         raw = tuple(err["loc"])
         kind = err["type"]
-        if kind == "extra_forbidden":
+        loc: tuple[Any, ...]
+        if kind == "moved_key":  # the message names the old and the new key itself
+            loc = ()
+            msg = str(err["msg"])
+        elif kind == "extra_forbidden":
             # The last part is the user's key: keep it whatever it looks like.
-            loc = (*(p for p in raw[:-1] if isinstance(p, int) or str(p).isidentifier()), raw[-1])
-            model = _model_at(loc[:-1])
+            parent, model = _walk(raw[:-1])
+            loc = (*parent, raw[-1])
             allowed = ", ".join(model.model_fields) if model is not None else "none"
             msg = f"unknown key; allowed keys here: {allowed}"
         else:
             # Union members appear as extra loc parts such as 'list[float]': drop them.
-            loc = tuple(p for p in raw if isinstance(p, int) or str(p).isidentifier())
+            loc, _ = _walk(raw)
             msg = str(err["msg"]).removeprefix("Value error, ")
             if len(loc) == 2 and loc[0] == "design" and loc[1] in DesignParameters.model_fields:
                 msg += f"; allowed range {allowed_range(str(loc[1]))}"
@@ -493,17 +619,27 @@ def format_validation_error(exc: ValidationError) -> str:
     return "; ".join(parts)
 
 
+def merged(data: dict[str, Any], updates: Mapping[str, Any]) -> dict[str, Any]:
+    """``data`` with ``updates`` merged in, table by table. A table whose ``kind`` changes
+    starts from the update alone (the new kind's defaults), not from the old kind's keys."""
+    out = dict(data)
+    for key, value in updates.items():
+        old = out.get(key)
+        if isinstance(value, Mapping) and isinstance(old, dict):
+            restart = "kind" in value and value["kind"] != old.get("kind")
+            out[key] = dict(value) if restart else merged(old, value)
+        else:
+            out[key] = value
+    return out
+
+
 def updated(scenario: Scenario, updates: Mapping[str, Any]) -> Scenario:
     """A validated copy of ``scenario`` with ``updates``: a mapping value updates that
-    section's fields (``{"learner": {"initial_weights": "zero"}}``), any other value replaces
-    a top-level field (``{"name": ...}``). Bad values raise ``ValidationError``."""
-    data = scenario.model_dump()
-    for key, value in updates.items():
-        if isinstance(value, Mapping):
-            data[key].update(value)
-        else:
-            data[key] = value
-    return Scenario.model_validate(data)
+    table's fields, recursively (``{"learner": {"bank": {"windows": 300}}}``); a table
+    given a new ``kind`` starts from that kind's defaults (``{"learner": {"warm_start":
+    {"kind": "koopman"}}}``); any other value replaces the field (``{"name": ...}``). Bad
+    values raise ``ValidationError``."""
+    return Scenario.model_validate(merged(scenario.model_dump(), updates))
 
 
 def load_scenario(source: str | Path) -> Scenario:
@@ -554,10 +690,12 @@ def scenario_to_toml(scenario: Scenario, *, comments: bool = True) -> str:
     """
     lines: list[str] = []
 
-    def emit(model: BaseModel) -> None:
+    def emit(model: BaseModel, table: str) -> None:
+        subs = []
         for name, info in type(model).model_fields.items():
             value = getattr(model, name)
             if isinstance(value, BaseModel):
+                subs.append((name, info, value))
                 continue
             if comments and info.description:
                 lines.append(f"# {info.description}")
@@ -565,12 +703,13 @@ def scenario_to_toml(scenario: Scenario, *, comments: bool = True) -> str:
                 lines.append(f"# {name} is unset")
                 continue
             lines.append(f"{name} = {_toml_value(value)}")
-
-    emit(scenario)
-    for name in type(scenario).model_fields:
-        sub = getattr(scenario, name)
-        if isinstance(sub, BaseModel):
+        for name, info, sub in subs:
+            path = f"{table}.{name}" if table else name
             lines.append("")
-            lines.append(f"[{name}]")
-            emit(sub)
+            if comments and table and info.description:
+                lines.append(f"# {info.description}")
+            lines.append(f"[{path}]")
+            emit(sub, path)
+
+    emit(scenario, "")
     return "\n".join(lines) + "\n"

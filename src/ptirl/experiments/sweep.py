@@ -67,42 +67,47 @@ from __future__ import annotations
 import abc
 import math
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Annotated, Any, Literal
 
 import ptirl._jax  # noqa: F401  (float64)
 
 # isort: split
 import jax
-import jax.numpy as jnp
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ptirl.design import DesignResult
-from ptirl.experiments import runner as R
 from ptirl.experiments.batch import (
-    FAIL_KINDS,
-    FAIL_LEFT_OMEGA,
-    FAIL_NONE,
-    FAIL_NONFINITE,
-    FAIL_UNINFORMATIVE,
     ChunkTask,
     DaskExecutor,
-    DataInputs,
     LocalExecutor,
     RunInputs,
     SignalParams,
     SimulatorConfig,
-    _controller,
     _pad,
     certified_bound,
-    params_of,
 )
-from ptirl.experiments.protocol import build_stack, collect_bank, policy_iteration, sample_ball
+from ptirl.experiments.build import (
+    build_plant,
+)
 from ptirl.experiments.scenario import Scenario
-from ptirl.learner import ReplayStack, informativity, select_informative
-from ptirl.signals import DecayingMultiSine, PaperAttack, PaperDisturbance
+from ptirl.experiments.sweep_protocol import (
+    DataBank,
+    data_protocol,
+    gains,
+    sweep_problem,
+)
+from ptirl.experiments.sweep_sampling import (
+    nominal_signal,
+    resolve_family,
+    sample_initial_states,
+    sample_signal_params,
+    signal_kind,
+)
+from ptirl.experiments.sweep_stats import metrics_table, summarize
+from ptirl.signals import PaperAttack, PaperDisturbance
 
 __all__ = [
     "DaskExecutor",
@@ -276,6 +281,9 @@ class SweepSpec(BaseModel):
     @model_validator(mode="after")
     def _consistent(self) -> SweepSpec:
         sc = self.scenario
+        problem = sweep_problem(sc)
+        if problem is not None:
+            raise ValueError(problem)
         horizon = self.horizon_s
         for t in self.deadline_list:
             if t > horizon + 1e-12:
@@ -413,240 +421,6 @@ def load_sweep(source: str, overrides: dict[str, Any] | None = None) -> SweepSpe
         raise ValueError(f"invalid sweep: {format_validation_error(exc)}") from None
 
 
-def sample_signal_params(
-    family: SignalFamilySpec, nominal: DecayingMultiSine, n: int, rng: np.random.Generator
-) -> SignalParams:
-    """``n`` draws of a signal family as stacked :class:`SignalParams` (leading axis n).
-
-    ``"random"``: the nominal signal's frequencies, uniform phases in ``[0, 2π)``,
-    amplitudes uniform in ``[−1, 1]`` rescaled so the certified bound is
-    ``bound · U(amplitude_range)``, decay uniform in ``decay_range``. ``"nominal"``: the
-    nominal signal repeated. ``"zero"``: zero amplitudes.
-    """
-    base = params_of(nominal)
-    shape = base.amplitudes.shape
-    if family.kind == "auto":
-        raise ValueError("resolve kind = 'auto' against the scenario first (resolve_family)")
-    if family.kind == "nominal":
-        amp, ph, dec = (
-            np.broadcast_to(base.amplitudes, (n, *shape)).copy(),
-            np.broadcast_to(base.phases, (n, *shape)).copy(),
-            np.full(n, base.decay),
-        )
-    elif family.kind == "zero":
-        amp, ph, dec = np.zeros((n, *shape)), np.zeros((n, *shape)), np.zeros(n)
-    else:
-        bound = family.bound if family.bound is not None else nominal.bound
-        raw = rng.uniform(-1.0, 1.0, size=(n, *shape))
-        frac = rng.uniform(*family.amplitude_range, size=n)
-        amp = raw * (bound * frac / certified_bound(raw))[:, None, None]
-        ph = rng.uniform(0.0, 2.0 * math.pi, size=(n, *shape))
-        dec = rng.uniform(*family.decay_range, size=n)
-    freqs = np.broadcast_to(base.freqs, (n, *shape)).copy()
-    return SignalParams(amp, freqs, ph, dec)
-
-
-def sample_initial_states(
-    spec: InitialStateSpec,
-    n_runs: int,
-    n_state: int,
-    omega_radius: float,
-    rng: np.random.Generator,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Initial states and their group radius: ``(x0s (R, n), radius (R,))``.
-
-    ``"shells"``: ``n_runs`` split as evenly as possible over the radii (the first radii get
-    the remainder), directions uniform on the sphere. ``"box"``: rejection sampling of the
-    box inside Ω; the group radius is ``‖x0‖``. ``"list"``: the points, cycled to ``n_runs``.
-    """
-    if spec.sampling == "shells":
-        radii = np.asarray(spec.radii, dtype=float)
-        if np.any(radii > omega_radius):
-            raise ValueError(f"radii {radii.tolist()} exceed Ω's radius {omega_radius:g}")
-        counts = np.full(len(radii), n_runs // len(radii))
-        counts[: n_runs % len(radii)] += 1
-        labels = np.repeat(radii, counts)
-        z = rng.standard_normal((n_runs, n_state))
-        z /= np.linalg.norm(z, axis=1, keepdims=True)
-        return z * labels[:, None], labels
-    if spec.sampling == "box":
-        lo = np.asarray(spec.low, dtype=float)
-        hi = np.asarray(spec.high, dtype=float)
-        if lo.shape != (n_state,) or hi.shape != (n_state,) or np.any(lo > hi):
-            raise ValueError(f"box low {lo.tolist()} / high {hi.tolist()}: need {n_state} values")
-        out: list[np.ndarray] = []
-        for _ in range(1000):
-            cand = rng.uniform(lo, hi, size=(max(n_runs, 16), n_state))
-            out.extend(cand[np.linalg.norm(cand, axis=1) <= omega_radius])
-            if len(out) >= n_runs:
-                x0s = np.asarray(out[:n_runs])
-                return x0s, np.linalg.norm(x0s, axis=1)
-        raise ValueError(f"the box [{lo.tolist()}, {hi.tolist()}] barely meets Ω")
-    pts = np.asarray(spec.points, dtype=float)
-    x0s = pts[np.arange(n_runs) % len(pts)]
-    return x0s, np.linalg.norm(x0s, axis=1)
-
-
-# --------------------------------------------------------------------------- data protocol
-
-
-@dataclass(frozen=True)
-class DataBank:
-    """The outcome of the data protocol for one method and ``ū`` (and deadline)."""
-
-    weights0: np.ndarray
-    omega: np.ndarray
-    target0: np.ndarray
-    target1: np.ndarray
-    filled: np.ndarray
-    sigma_min: float
-    cond: float
-    deadline: float  # the T_p at which the protocol was run
-    data_time: float
-
-    def inputs(self) -> DataInputs:
-        """The bank as the batch program's shared inputs."""
-        return DataInputs(self.weights0, self.omega, self.target0, self.target1, self.filled)
-
-
-#: Data banks already measured in this process, by (scenario, deadline, shared): the
-#: protocol is deterministic, so a second sweep of the same scenario reuses them.
-_BANKS: dict[tuple[str, float, bool], DataBank] = {}
-
-
-def data_protocol(
-    sc: Scenario, deadline: float, *, shared: bool, note: Callable[[str], None]
-) -> DataBank:
-    """The data protocol of ``ptirl run`` (``runner.run_scenario``) at ``deadline``.
-
-    Same seed, same order of draws, same controllers, so the bank equals the one ``ptirl
-    run`` builds for the scenario at that deadline. ``shared``: the final bank is measured
-    with ``λx = 0`` and ``λx = 1`` on the same windows (``target1 = c₁ − c₀``), so that it
-    serves every deadline. Results are kept for the process (:data:`_BANKS`).
-    """
-    key = (sc.model_dump_json(), float(deadline), bool(shared))
-    if key not in _BANKS:
-        if len(_BANKS) >= 32:
-            _BANKS.pop(next(iter(_BANKS)))
-        _BANKS[key] = _measure_bank(sc, deadline, shared=shared, note=note)
-    else:
-        note("data bank measured before in this process: reused")
-    return _BANKS[key]
-
-
-def _measure_bank(
-    sc: Scenario, deadline: float, *, shared: bool, note: Callable[[str], None]
-) -> DataBank:
-    plant = R.build_plant(sc)
-    basis = R.build_basis(sc, plant.n_state)
-    params, lrn = sc.design, sc.learner
-    res = R._design(params, deadline=deadline, n_basis=basis.size)
-    lam = res.lambda_x if sc.game.lambda_x == "design" else float(sc.game.lambda_x)
-    critic = R.build_critic(sc, res)
-    controller = _controller(sc, plant, basis, lam, critic)
-    w0 = R.initial_weights(sc, plant, basis)
-    k = params.stack_size
-    if lrn.data != "bank":
-        empty = ReplayStack.empty(k, basis.size)
-        return DataBank(
-            w0,
-            np.asarray(empty.omega),
-            np.asarray(empty.target),
-            np.zeros(k),
-            np.asarray(empty.filled),
-            math.nan,
-            math.nan,
-            deadline,
-            0.0,
-        )
-    if lrn.warm_start not in ("none", "quadratic-pi"):
-        raise R.ScenarioError(
-            f"ptirl sweep supports learner.warm_start = 'none' or 'quadratic-pi'; "
-            f"got {lrn.warm_start!r}"
-        )
-    if lrn.policy_search_iterations > 0:
-        raise R.ScenarioError(
-            "ptirl sweep does not run the measured-cost policy search (the searched policy "
-            "acts as an override that the batched loop does not carry); set "
-            "learner.policy_search_iterations = 0, or use ptirl run"
-        )
-    rng = np.random.default_rng(sc.seed)
-    bank_ctrl = replace(controller, off_policy=lrn.off_policy)
-    bank: dict[str, Any] = {"k": k, "n_windows": lrn.bank_windows, "rng": rng}
-    w = jnp.asarray(w0)
-    data_time = 0.0
-    if lrn.warm_start == "quadratic-pi":
-        note(f"warm start: {lrn.warm_start_rounds} policy-iteration rounds with λx = 0")
-        w, warm_time = R.pi_warm_start(sc, plant, bank_ctrl, res, w, bank)
-        data_time += warm_time
-    if lrn.policy_iterations > 0:
-        note(f"{lrn.policy_iterations} policy-iteration rounds with λx = {lam:.4g}")
-        w, _, _ = policy_iteration(
-            plant, bank_ctrl, w, rounds=lrn.policy_iterations, radius=lrn.bank_radius, **bank
-        )
-        data_time += lrn.policy_iterations * lrn.bank_windows * params.window
-    note(f"data bank of {lrn.bank_windows} windows in ‖x‖ <= {lrn.bank_radius:g}")
-    if shared:
-        x0s = sample_ball(lrn.bank_windows, plant.n_state, lrn.bank_radius, rng)
-        targets = []
-        omega0 = None
-        for lam_probe in (0.0, 1.0):
-            ctrl = replace(bank_ctrl, game=R.build_game(sc, plant, lam_probe))
-            om, tg = collect_bank(plant, ctrl, w, x0s)
-            finite = np.all(np.isfinite(np.asarray(om)), axis=1) & np.isfinite(np.asarray(tg))
-            if not np.all(finite):
-                raise R.ScenarioError(
-                    f"the plant returned non-finite values in {int(np.sum(~finite))} of "
-                    f"{lrn.bank_windows} data-bank windows; check the plant model on the ball "
-                    f"of radius {lrn.bank_radius:g}"
-                )
-            omega0 = om if omega0 is None else omega0
-            # the selection looks at ω only, so both calls keep the same windows
-            targets.append(select_informative(omega0, tg, k))
-        stack = targets[0]
-        target1 = np.asarray(targets[1].target) - np.asarray(stack.target)
-    else:
-        try:
-            stack = build_stack(plant, bank_ctrl, w, radius=lrn.bank_radius, **bank)
-        except ValueError as exc:
-            raise R.ScenarioError(str(exc)) from None
-        target1 = np.zeros(k)
-    data_time += lrn.bank_windows * params.window
-    smin, cond = (float(v) for v in informativity(stack))
-    if smin < params.sigma_req:
-        raise R.ScenarioError(
-            f"uninformative replay stack: σ_min = {smin:.3g} < σ_req = {params.sigma_req:g} "
-            f"after the data bank (cond = {cond:.3g})"
-        )
-    return DataBank(
-        np.asarray(w),
-        np.asarray(stack.omega),
-        np.asarray(stack.target),
-        target1,
-        np.asarray(stack.filled),
-        smin,
-        cond,
-        deadline,
-        data_time,
-    )
-
-
-def gains(sc: Scenario, deadline: float, bank: DataBank) -> tuple[float, float, DesignResult]:
-    """``(λx, critic gain, design)`` at ``deadline`` for the scenario's method."""
-    n_basis = bank.weights0.shape[0]
-    res = R._design(sc.design, deadline=deadline, n_basis=n_basis)
-    if sc.learner.sigma_min_source == "stack" and sc.learner.data == "bank":
-        res = R._design(sc.design, deadline=deadline, n_basis=n_basis, sigma_min=bank.sigma_min)
-    lam = res.lambda_x if sc.game.lambda_x == "design" else float(sc.game.lambda_x)
-    if sc.learner.law == "predefined_time":
-        gain = float(res.alpha_c)
-    elif sc.learner.gain is not None:
-        gain = float(sc.learner.gain)
-    else:  # the schema rejects this already
-        raise R.ScenarioError(f"learner.gain is required for law = {sc.learner.law!r}")
-    return float(lam), gain, res
-
-
 # --------------------------------------------------------------------------- the sweep
 
 
@@ -660,25 +434,6 @@ def apply_method(sc: Scenario, method: MethodSpec, u_bar_scale: float = 1.0) -> 
         data["game"]["lambda_x"] = method.lambda_x
     data["game"]["u_bar"] = [u_bar_scale * u for u in sc.game.u_bar]
     return Scenario.model_validate(data)
-
-
-def resolve_family(family: SignalFamilySpec, scenario_signal: str) -> SignalFamilySpec:
-    """``kind = "auto"``: ``"random"`` if the scenario has the paper's signal, else nominal."""
-    if family.kind != "auto":
-        return family
-    kind = "random" if scenario_signal == "paper" else "nominal"
-    return family.model_copy(update={"kind": kind})
-
-
-def _signal_kind(family: SignalFamilySpec, scenario_signal: str) -> str:
-    """How the compiled loop gets the signal: traced parameters, zero, or the scenario's own
-    (a user function, the same for every run)."""
-    family = resolve_family(family, scenario_signal)
-    if family.kind == "zero" or (family.kind == "nominal" and scenario_signal == "zero"):
-        return "zero"
-    if family.kind == "nominal" and scenario_signal != "paper":
-        return "static"
-    return "params"
 
 
 @dataclass
@@ -764,8 +519,8 @@ class _Engine:
         self.n_steps = round(spec.horizon_s / self.dt)
         self.every = round(spec.norm_every / self.dt)
         self.kinds = {
-            "attack": _signal_kind(spec.attack, sc.signals.attack),
-            "disturbance": _signal_kind(spec.disturbance, sc.signals.disturbance),
+            "attack": signal_kind(spec.attack, sc.signals.attack),
+            "disturbance": signal_kind(spec.disturbance, sc.signals.disturbance),
         }
         self.interrupted = False
 
@@ -913,66 +668,6 @@ class _Engine:
             self.designs.append(row)
 
 
-def metrics_table(
-    out: dict[str, np.ndarray], *, dt: float, deadline: float, sc: Scenario, n_steps: int
-) -> dict[str, np.ndarray]:
-    """Per-run metrics from the batch outputs, as ``compute_metrics`` of ``ptirl run``
-    computes them on the trajectory cut at the first bad sample."""
-    n = len(out["n_good"])
-    if n == 0:
-        return {}
-    fail = out["fail_index"]
-    failed = fail >= 0
-    length = np.where(failed, np.maximum(fail, 1), n_steps + 1)
-    last = out["last_outside"]
-    entry = np.where(last < 0, 0.0, (last + 1) * dt)
-    entry = np.where(last == length - 1, np.nan, entry)
-    kind = out["fail_kind"].copy()
-    u_bar = np.asarray(sc.game.u_bar, dtype=float)
-    sreq = sc.design.sigma_req
-    if sc.learner.data == "online":
-        uninformative = ~failed & ~(out["sigma_min_te"] >= sreq)
-        kind = np.where(uninformative, FAIL_UNINFORMATIVE, kind)
-    radius = sc.simulation.omega_radius
-    reasons = []
-    for i in range(n):
-        if kind[i] == FAIL_NONFINITE:
-            reasons.append(f"non-finite state or weights at t = {fail[i] * dt:.4g} s")
-        elif kind[i] == FAIL_LEFT_OMEGA:
-            reasons.append(
-                f"state left Ω (‖x‖ = {out['fail_norm'][i]:.3g} > {radius:g}) at t = "
-                f"{fail[i] * dt:.4g} s"
-            )
-        elif kind[i] == FAIL_UNINFORMATIVE:
-            reasons.append(
-                f"uninformative replay stack: σ_min = {out['sigma_min_te'][i]:.3g} < σ_req = "
-                f"{sreq:g} at T_E = {sc.design.informativity_time:g} s"
-            )
-        else:
-            reasons.append("")
-    ok = kind == FAIL_NONE
-    r_x = sc.simulation.r_x
-    max_u = out["max_abs_u"]
-    return {
-        "status": np.where(ok, "ok", "failed"),
-        "failure": np.array([FAIL_KINDS[int(k)] for k in kind]),
-        "reason": np.array(reasons),
-        "state_norm_at_deadline": out["norm_at_deadline"],
-        "inside_at_deadline": ok & (out["norm_at_deadline"] <= r_x),
-        "entry_time": entry,
-        "entry_over_deadline": entry / deadline,
-        "meets_deadline": ok & (entry <= deadline),
-        "max_abs_u": np.max(max_u, axis=1),
-        "peak_u_over_bound": np.max(max_u / u_bar[None, :], axis=1),
-        "u_bound_respected": np.all(max_u < u_bar[None, :], axis=1),
-        "final_state_norm": out["final_norm"],
-        "residual_at_deadline": out["residual_at_deadline"],
-        "residual_final": out["residual_final"],
-        "stack_residual": out["stack_residual"],
-        "simulated_until": (length - 1) * dt,
-    }
-
-
 def _assemble(
     engine: _Engine,
     jobs: list[tuple[MethodSpec, float, float, np.ndarray]],
@@ -1023,70 +718,6 @@ def _bound_column(kind: str, params: SignalParams, idx: np.ndarray) -> np.ndarra
     return certified_bound(np.asarray(params.amplitudes)[idx])
 
 
-def _quantiles(v: np.ndarray) -> dict[str, float | None]:
-    v = v[np.isfinite(v)]
-    qs = {"min": 0.0, "p05": 5.0, "p25": 25.0, "median": 50.0, "p75": 75.0, "p95": 95.0}
-    out: dict[str, float | None] = {
-        k: (float(np.percentile(v, q)) if v.size else None) for k, q in qs.items()
-    }
-    out["max"] = float(np.max(v)) if v.size else None
-    return out
-
-
-def summarize(runs: dict[str, np.ndarray]) -> list[dict[str, Any]]:
-    """Statistics per (method, ū scale, deadline, radius), then over all radii.
-
-    Per group: counts (ok / failed, by failure kind), the fraction inside ``r_x`` at ``T_p``,
-    the fraction that meets the deadline, quantiles of ``entry_time / T_p`` (runs that never
-    enter are counted apart), of peak ``|u|`` (and the fraction above 0.99 ū), of the
-    residuals.
-    """
-    if not runs:
-        return []
-    keys = list(zip(runs["method"], runs["u_bar_scale"], runs["deadline"], strict=True))
-    groups: dict[tuple[Any, ...], np.ndarray] = {}
-    for key in dict.fromkeys(keys):
-        sel = np.array([k == key for k in keys])
-        for r in np.unique(runs["radius"][sel]) if _few(runs["radius"][sel]) else []:
-            groups[(*key, float(r))] = sel & (runs["radius"] == r)
-        groups[(*key, None)] = sel
-    rows = []
-    for (method, scale, deadline, radius), sel in groups.items():
-        n = int(sel.sum())
-        fail = runs["failure"][sel]
-        entry = runs["entry_over_deadline"][sel]
-        rows.append(
-            {
-                "method": str(method),
-                "u_bar_scale": float(scale),
-                "deadline": float(deadline),
-                "radius": radius,
-                "n_runs": n,
-                "n_ok": int(np.sum(fail == "ok")),
-                "n_failed": int(np.sum(fail != "ok")),
-                "failures": {str(k): int(np.sum(fail == k)) for k in np.unique(fail) if k != "ok"},
-                "fraction_inside_at_deadline": float(np.mean(runs["inside_at_deadline"][sel])),
-                "fraction_meets_deadline": float(np.mean(runs["meets_deadline"][sel])),
-                "fraction_never_entered": float(
-                    np.mean(~np.isfinite(runs["entry_time"][sel]) & (fail == "ok"))
-                ),
-                "entry_over_deadline": _quantiles(entry),
-                "state_norm_at_deadline": _quantiles(runs["state_norm_at_deadline"][sel]),
-                "max_abs_u": _quantiles(runs["max_abs_u"][sel]),
-                "fraction_u_above_99pct": float(np.mean(runs["peak_u_over_bound"][sel] >= 0.99)),
-                "u_bound_always_respected": bool(np.all(runs["u_bound_respected"][sel])),
-                "residual_final_abs": _quantiles(np.abs(runs["residual_final"][sel])),
-                "stack_residual": _quantiles(runs["stack_residual"][sel]),
-            }
-        )
-    return rows
-
-
-def _few(v: np.ndarray) -> bool:
-    """Group by radius only for shells (a handful of distinct radii)."""
-    return 0 < len(np.unique(v)) <= 32
-
-
 def _draw(spec: SweepSpec, n: int, radii: Sequence[float] | None, key: int) -> _Draws:
     sc = spec.scenario
     n_state = len(sc.simulation.x0)
@@ -1097,37 +728,27 @@ def _draw(spec: SweepSpec, n: int, radii: Sequence[float] | None, key: int) -> _
     x0, radius = sample_initial_states(
         init, n, n_state, sc.simulation.omega_radius, np.random.default_rng(seeds[0])
     )
-    plant = R.build_plant(sc)
+    plant = build_plant(sc)
 
     def family(f: SignalFamilySpec, signal: str) -> SignalFamilySpec:
-        kind = _signal_kind(f, signal)
+        kind = signal_kind(f, signal)
         if kind == "params":
             return resolve_family(f, signal)
         return f.model_copy(update={"kind": "zero"})  # not used by the loop
 
     att = sample_signal_params(
         family(spec.attack, sc.signals.attack),
-        _nominal(plant.n_input, PaperAttack),
+        nominal_signal(plant.n_input, PaperAttack),
         n,
         np.random.default_rng(seeds[1]),
     )
     dist = sample_signal_params(
         family(spec.disturbance, sc.signals.disturbance),
-        _nominal(plant.n_disturbance, PaperDisturbance),
+        nominal_signal(plant.n_disturbance, PaperDisturbance),
         n,
         np.random.default_rng(seeds[2]),
     )
     return _Draws(x0, radius, att, dist)
-
-
-def _nominal(dim: int, paper: Callable[[], DecayingMultiSine]) -> DecayingMultiSine:
-    """The multi-sine whose frequencies (and, for ``"nominal"``, everything) the draws use:
-    the paper's signal, its rows cycled for a plant with another number of channels."""
-    sig = paper()
-    if sig.dim == dim:
-        return sig
-    rows = np.arange(dim) % sig.dim
-    return DecayingMultiSine(sig.amplitudes[rows], sig.freqs[rows], sig.phases[rows], sig.decay)
 
 
 def run_sweep(
@@ -1140,7 +761,7 @@ def run_sweep(
 
     ``executor``: ``None`` (this process, chunk after chunk) or a :class:`DaskExecutor`.
     Ctrl-C returns what finished, with ``interrupted = True``. Raises ``ValueError``
-    (:class:`ptirl.experiments.runner.ScenarioError`) for a scenario that cannot run.
+    (:class:`ptirl.experiments.build.ScenarioError`) for a scenario that cannot run.
     """
     progress = progress or NoProgress()
     engine = _Engine(spec, progress, executor or LocalExecutor())

@@ -1,0 +1,143 @@
+"""What a run measured: the metrics of ``summary.json``, the entry time into ``‖x‖ <= r_x``,
+the cut at the first bad sample, and the checks of Assumption ``ass:bounded_exogenous``."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ptirl.design import DesignResult
+from ptirl.experiments.scenario import Scenario
+from ptirl.signals import PaperAttack, PaperDisturbance
+from ptirl.simulate import Trajectory
+
+__all__ = ["check_trajectory", "compute_metrics", "entry_time", "exogenous_assumptions"]
+
+
+def entry_time(t: np.ndarray, norm: np.ndarray, r_x: float) -> float | None:
+    """First time after which ``‖x‖ ≤ r_x`` for the rest of the run (``None`` if never)."""
+    outside = np.nonzero(norm > r_x)[0]
+    if outside.size == 0:
+        return float(t[0])
+    last = int(outside[-1])
+    return None if last == len(t) - 1 else float(t[last + 1])
+
+
+def _assumption(
+    key: str, assumed: float, source: str, signal: Any, observed: np.ndarray | None
+) -> dict[str, Any]:
+    declared = float(getattr(signal, "bound", math.inf))
+    peak = float(np.max(np.linalg.norm(observed, axis=1))) if observed is not None else None
+    if observed is not None and not observed.size:
+        peak = None
+    # A relative slack of 1e-12 so that a signal exactly at its bound counts as within it.
+    slack = 1e-12 * max(1.0, assumed)
+    if peak is not None and peak > assumed + slack:
+        status = "violated"
+        message = f"max ‖·‖ over the run = {peak:.4g} > assumed {assumed:.4g} ({key})"
+    elif declared > assumed + slack:
+        status = "unverified"
+        message = (
+            f"the signal's declared bound {declared:.4g} exceeds the assumed {assumed:.4g} "
+            f"({key}); the run stayed within it"
+            if peak is not None
+            else f"the signal's declared bound {declared:.4g} exceeds the assumed {assumed:.4g}"
+        )
+    else:
+        status = "holds"
+        message = f"declared bound {declared:.4g} <= assumed {assumed:.4g}"
+    return {
+        "key": key,
+        "assumed": assumed,
+        "assumed_from": source,
+        "declared": declared if math.isfinite(declared) else None,
+        "observed_max": peak,
+        "status": status,
+        "message": message,
+    }
+
+
+def exogenous_assumptions(
+    sc: Scenario, attack: Any, disturbance: Any, traj: Trajectory | None
+) -> dict[str, Any]:
+    """Check Assumption ``ass:bounded_exogenous``: ``‖a(t)‖ <= ā`` and ``‖d(t)‖ <= d̄``.
+
+    The assumed bounds are ``signals.attack_bound`` / ``signals.disturbance_bound``, or the
+    paper signals' own bounds when unset. Each entry has ``status``: ``"violated"`` (the run
+    exceeded the bound), ``"unverified"`` (the signal's declared ``bound`` exceeds it, or is
+    unknown, but the run stayed within it) or ``"holds"``.
+    """
+    spec = sc.signals
+    out = {}
+    for key, assumed, paper, signal, values in (
+        ("attack_bound", spec.attack_bound, PaperAttack, attack, None if traj is None else traj.a),
+        (
+            "disturbance_bound",
+            spec.disturbance_bound,
+            PaperDisturbance,
+            disturbance,
+            None if traj is None else traj.d,
+        ),
+    ):
+        source = f"signals.{key}"
+        if assumed is None:
+            assumed, source = paper().bound, "the paper signal's bound"
+        out[key] = _assumption(f"signals.{key}", float(assumed), source, signal, values)
+    return out
+
+
+def check_trajectory(traj: Trajectory, radius: float) -> tuple[str, str | None, Trajectory]:
+    """Cut the trajectory at the first non-finite sample or exit from Ω."""
+    norm = np.linalg.norm(traj.x, axis=1)
+    finite = np.all(np.isfinite(traj.x), axis=1) & np.all(np.isfinite(traj.weights), axis=1)
+    bad_nan = np.nonzero(~finite)[0]
+    bad_out = np.nonzero(finite & (norm > radius))[0]
+    first = min([int(b[0]) for b in (bad_nan, bad_out) if b.size] or [len(norm)])
+    if first == len(norm):
+        return "ok", None, traj
+    if bad_nan.size and bad_nan[0] == first:
+        reason = f"non-finite state or weights at t = {traj.t[first]:.4g} s"
+    else:
+        reason = f"state left Ω (‖x‖ = {norm[first]:.3g} > {radius:g}) at t = {traj.t[first]:.4g} s"
+    keep = max(first, 1)
+    cut = Trajectory(**{k: v[:keep] for k, v in traj.arrays().items()})
+    return "failed", reason, cut
+
+
+def compute_metrics(
+    traj: Trajectory,
+    res: DesignResult,
+    r_x: float,
+    sigma_req: float,
+    *,
+    bank: bool,
+    stack_sigma: tuple[float, float],
+    u_bar: np.ndarray,
+) -> dict[str, Any]:
+    """The ``metrics`` block of ``summary.json``."""
+    norm = np.linalg.norm(traj.x, axis=1)
+    t = traj.t
+    j_dead = round(res.T_p / (t[1] - t[0])) if len(t) > 1 else 0
+    reached = np.nonzero(traj.sigma_min >= sigma_req)[0]
+    informativity_time: float | None
+    if bank:
+        informativity_time = 0.0  # the bank is complete before online learning starts
+        smin, cond = stack_sigma
+    else:
+        informativity_time = float(t[reached[0]]) if reached.size else None
+        smin, cond = float(traj.sigma_min[-1]), float(traj.cond[-1])
+    return {
+        "state_norm_at_deadline": float(norm[j_dead]) if j_dead < len(norm) else None,
+        "max_abs_u": float(np.max(np.abs(traj.u))),
+        "u_bound_respected": bool(np.all(np.abs(traj.u) < u_bar[None, :])),
+        "entry_time": entry_time(t, norm, r_x),
+        "final_state_norm": float(norm[-1]),
+        "sigma_min": smin,
+        "cond": cond,
+        "informativity_time": informativity_time,
+        "r_x": r_x,
+        "deadline": res.T_p,
+        "simulated_until": float(t[-1]),
+    }
