@@ -147,6 +147,8 @@ def check_x0(sc: Scenario, plant: ControlAffinePlant) -> None:
 
 
 def build_signal(kind: str, dim: int, paper: Callable[[], Any], what: str) -> Any:
+    """The signal ``signals.<what> = kind`` (``"zero"``, ``"paper"`` via ``paper()``, or a
+    user function), checked to have ``dim`` channels; ``ScenarioError`` naming the key."""
     if kind == "zero":
         return ZeroSignal(dim)
     try:

@@ -94,10 +94,6 @@ __all__ = [
 ]
 
 
-def _silent(msg: str) -> None:
-    del msg
-
-
 # --------------------------------------------------------------------------- the context
 
 
@@ -141,7 +137,12 @@ class Context:
     info: Mapping[str, Any] = field(default_factory=dict)
     reusable_warm_start: WarmStart | None = None
     target1: np.ndarray | None = None
-    progress: Callable[[str], None] = _silent
+    progress: Callable[[str], None] | None = None
+
+    def say(self, msg: str) -> None:
+        """Report ``msg`` to ``progress`` (nothing when it is ``None``)."""
+        if self.progress is not None:
+            self.progress(msg)
 
     def bank_arguments(self) -> dict[str, Any]:
         """``k``, ``n_windows`` and ``rng`` of every bank (:func:`build_stack`)."""
@@ -167,7 +168,7 @@ def start(sc: Scenario, built: Built, *, progress: Callable[[str], None] | None 
         weights=jnp.asarray(built.weights),
         stack=ReplayStack.empty(sc.design.stack_size, built.basis.size),
         design=built.design,
-        progress=progress or _silent,
+        progress=progress,
     )
 
 
@@ -298,6 +299,7 @@ class InitialWeights(Stage):
     phase: ClassVar[str] = "the data bank"
 
     def run(self, ctx: Context) -> Context:
+        """The context after this step (see the class docstring)."""
         return replace(ctx, weights=jnp.asarray(ctx.built.weights))
 
 
@@ -312,7 +314,8 @@ class QuadraticPIWarmStart(Stage):
     phase: ClassVar[str] = "the warm start (policy iteration with λx = 0)"
 
     def run(self, ctx: Context) -> Context:
-        sc, say = ctx.scenario, ctx.progress
+        """The context after this step (see the class docstring)."""
+        sc, say = ctx.scenario, ctx.say
         if self.reuse is not None:
             say("warm start: reused from a preparation with the same inputs")
             ctx.rng.bit_generator.state = self.reuse.rng_state
@@ -389,8 +392,9 @@ class KoopmanWarmStart(Stage):
     phase: ClassVar[str] = "the Koopman warm start (App. B)"
 
     def run(self, ctx: Context) -> Context:
+        """The context after this step (see the class docstring)."""
         sc, spec, built = ctx.scenario, self.spec, ctx.built
-        ctx.progress(
+        ctx.say(
             f"Koopman warm start: {spec.trajectories} excitation trajectories "
             f"of {spec.horizon:g} s in ‖x‖ <= {spec.radius:g}"
         )
@@ -410,6 +414,7 @@ class KoopmanWarmStart(Stage):
         )
 
     def online_policy(self) -> str | None:
+        """The key of the policy acting online, unless it is set to 0."""
         if self.spec.policy_until == 0.0:
             return None
         return "learner.warm_start.policy_until (the Koopman feedback acts online until then)"
@@ -427,9 +432,10 @@ class PolicyIteration(Stage):
     phase: ClassVar[str] = "policy iteration"
 
     def run(self, ctx: Context) -> Context:
+        """The context after this step (see the class docstring)."""
         sc, built = ctx.scenario, ctx.built
         whose = "the design's" if sc.game.lambda_x == "design" else "the scenario's"
-        ctx.progress(
+        ctx.say(
             f"{self.rounds} policy-iteration rounds with {whose} λx = {built.game.lambda_x:.4g}"
         )
         w, _, _ = policy_iteration(
@@ -466,7 +472,8 @@ class PolicySearch(Stage):
     phase: ClassVar[str] = "the policy search"
 
     def run(self, ctx: Context) -> Context:
-        sc, spec, say, built = ctx.scenario, self.spec, ctx.progress, ctx.built
+        """The context after this step (see the class docstring)."""
+        sc, spec, say, built = ctx.scenario, self.spec, ctx.say, ctx.built
         n, H, radius = spec.starts, spec.horizon, sc.learner.bank.radius
         say(
             f"policy search: at most {spec.iterations} iterations on the measured cost "
@@ -526,6 +533,7 @@ class PolicySearch(Stage):
         )
 
     def online_policy(self) -> str | None:
+        """The key of the policy acting online, unless it is set to 0."""
         if self.spec.until == 0.0:
             return None
         return "learner.search.until (the searched policy acts online until then)"
@@ -556,8 +564,9 @@ class Bank(Stage):
     phase: ClassVar[str] = "the data bank"
 
     def run(self, ctx: Context) -> Context:
+        """The context after this step (see the class docstring)."""
         sc, spec = ctx.scenario, self.spec
-        ctx.progress(f"collecting a data bank of {spec.windows} windows in ‖x‖ <= {spec.radius:g}")
+        ctx.say(f"collecting a data bank of {spec.windows} windows in ‖x‖ <= {spec.radius:g}")
         stack = build_stack(
             ctx.built.plant,
             ctx.bank_controller,
@@ -584,9 +593,10 @@ class SharedBank(Stage):
     phase: ClassVar[str] = "the data bank"
 
     def run(self, ctx: Context) -> Context:
+        """The context after this step (see the class docstring)."""
         sc, spec, plant = ctx.scenario, self.spec, ctx.built.plant
         k = sc.design.stack_size
-        ctx.progress(
+        ctx.say(
             f"collecting a data bank of {spec.windows} windows in ‖x‖ <= {spec.radius:g}, "
             "with λx = 0 and λx = 1"
         )
@@ -623,6 +633,7 @@ class SigmaFromStack(Stage):
     phase: ClassVar[str] = "the design from the stack's σ_min"
 
     def run(self, ctx: Context) -> Context:
+        """The context after this step (see the class docstring)."""
         sc = ctx.scenario
         res = design_for(sc.design, n_basis=ctx.built.basis.size, sigma_min=ctx.stack_sigma[0])
         return replace(
