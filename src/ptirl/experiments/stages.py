@@ -279,17 +279,20 @@ def pi_warm_start(
     res: DesignResult,
     w: Any,
     bank: dict[str, Any],
+    *,
+    spec: QuadraticPISpec | None = None,
 ) -> tuple[Any, float]:
     """The warm start's rounds: policy iteration on the game with λx = 0, fitted by
     :func:`warm_start_critic`; returns the weights and the plant time its banks took
-    (``bank["rng"]`` advances)."""
+    (``bank["rng"]`` advances). ``spec``: the rounds and ball (default: the scenario's
+    ``[learner.warm_start]``, which must then be ``"quadratic-pi"``)."""
     lrn = sc.learner
-    spec = lrn.warm_start
-    if not isinstance(spec, QuadraticPISpec):
-        raise ScenarioError(f"learner.warm_start.kind = {spec.kind!r}; this is 'quadratic-pi'")
+    ws = lrn.warm_start if spec is None else spec
+    if not isinstance(ws, QuadraticPISpec):
+        raise ScenarioError(f"learner.warm_start.kind = {ws.kind!r}; this is 'quadratic-pi'")
     warm_ctrl = warm_start_controller(sc, plant, bank_ctrl, res)
-    w, _, _ = policy_iteration(plant, warm_ctrl, w, rounds=spec.rounds, radius=spec.radius, **bank)
-    return w, spec.rounds * lrn.bank.windows * sc.design.window
+    w, _, _ = policy_iteration(plant, warm_ctrl, w, rounds=ws.rounds, radius=ws.radius, **bank)
+    return w, ws.rounds * lrn.bank.windows * sc.design.window
 
 
 @dataclass(frozen=True)
@@ -327,7 +330,13 @@ class QuadraticPIWarmStart(Stage):
             )
             bank = ctx.bank_arguments()
             w, warm_time = pi_warm_start(
-                sc, ctx.built.plant, ctx.bank_controller, ctx.built.design, ctx.weights, bank
+                sc,
+                ctx.built.plant,
+                ctx.bank_controller,
+                ctx.built.design,
+                ctx.weights,
+                bank,
+                spec=self.spec,
             )
             found = WarmStart(
                 weights=np.asarray(w),
@@ -572,7 +581,7 @@ class Bank(Stage):
             ctx.bank_controller,
             ctx.weights,
             radius=spec.radius,
-            **ctx.bank_arguments(),
+            **{**ctx.bank_arguments(), "n_windows": spec.windows},
         )
         return replace(
             ctx,
