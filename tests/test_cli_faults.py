@@ -11,6 +11,7 @@ import pytest
 
 import ptirl.experiments.runner as runner
 from ptirl.cli import main
+from ptirl.experiments import run, stages
 from ptirl.results import verify_results
 from test_cli_run import SMALL
 
@@ -148,7 +149,7 @@ def test_ctrl_c_during_the_simulation_saves_what_exists(
     def interrupted(*args: Any, **kwargs: Any) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(runner, "simulate", interrupted)
+    monkeypatch.setattr(run, "simulate", interrupted)
     code, out = _run(tmp_path, ONLINE)
     line = _last_line(capsys.readouterr().err)
     assert code == 130
@@ -167,7 +168,7 @@ def test_ctrl_c_during_the_data_bank_saves_what_exists(
     def interrupted(*args: Any, **kwargs: Any) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(runner, "build_stack", interrupted)
+    monkeypatch.setattr(stages, "build_stack", interrupted)
     code, out = _run(tmp_path, SMALL)
     capsys.readouterr()
     assert code == 130
@@ -186,7 +187,7 @@ def test_ctrl_c_raises_a_keyboard_interrupt_for_library_callers(
     def interrupted(*args: Any, **kwargs: Any) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(runner, "simulate", interrupted)
+    monkeypatch.setattr(run, "simulate", interrupted)
     with pytest.raises(KeyboardInterrupt) as info:
         runner.run_scenario(validate_scenario(tomllib.loads(ONLINE)))
     assert isinstance(info.value, runner.RunInterrupted)
