@@ -10,7 +10,7 @@ import scipy.linalg
 from pydantic import ValidationError
 
 from ptirl.experiments.runner import run_scenario
-from ptirl.experiments.scenario import Scenario
+from ptirl.experiments.scenario import Scenario, format_validation_error
 from tests_support import linear_scenario_dict
 
 SEARCH = {
@@ -75,8 +75,9 @@ def test_until_hands_over_to_the_critic() -> None:
     ],
 )
 def test_inconsistent_search_settings_are_refused(learner: dict, match: str) -> None:
-    with pytest.raises(ValidationError, match=match):
+    with pytest.raises(ValidationError) as info:
         _scenario(**learner)
+    assert match in format_validation_error(info.value)  # the user's key path, in one line
 
 
 def test_deadline_term_buys_a_faster_loop_after_the_deadline() -> None:
@@ -106,5 +107,6 @@ def test_deadline_term_buys_a_faster_loop_after_the_deadline() -> None:
 
 def test_negative_or_infinite_deadline_weights_are_refused() -> None:
     for bad in (-1.0, float("inf")):
-        with pytest.raises(ValidationError, match=r"learner\.search\.deadline_weight"):
+        with pytest.raises(ValidationError) as info:
             _scenario(deadline_weight=bad)
+        assert "learner.search.deadline_weight" in format_validation_error(info.value)
