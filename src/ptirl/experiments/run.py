@@ -184,9 +184,7 @@ def compute_warm_start(sc: Scenario, *, progress: Callable[[str], None] | None =
             f"'quadratic-pi'; got {lrn.data!r} and {lrn.warm_start.kind!r}"
         )
     ctx = stages.start(sc, build_scenario(sc), progress=progress)
-    found = stages.QuadraticPIWarmStart(lrn.warm_start).run(ctx).reusable_warm_start
-    assert found is not None  # the stage always sets it
-    return found
+    return stages.QuadraticPIWarmStart(lrn.warm_start).compute(ctx)
 
 
 def _check_reuse(sc: Scenario, warm_start: WarmStart) -> None:

@@ -318,37 +318,41 @@ class QuadraticPIWarmStart(Stage):
 
     def run(self, ctx: Context) -> Context:
         """The context after this step (see the class docstring)."""
-        sc, say = ctx.scenario, ctx.say
         if self.reuse is not None:
-            say("warm start: reused from a preparation with the same inputs")
+            ctx.say("warm start: reused from a preparation with the same inputs")
             ctx.rng.bit_generator.state = self.reuse.rng_state
             found = self.reuse
         else:
-            say(
-                f"warm start: {self.spec.rounds} policy-iteration rounds with λx = 0 (banks of "
-                f"{sc.learner.bank.windows} windows in ‖x‖ <= {self.spec.radius:g})"
-            )
-            bank = ctx.bank_arguments()
-            w, warm_time = pi_warm_start(
-                sc,
-                ctx.built.plant,
-                ctx.bank_controller,
-                ctx.built.design,
-                ctx.weights,
-                bank,
-                spec=self.spec,
-            )
-            found = WarmStart(
-                weights=np.asarray(w),
-                rng_state=dict(ctx.rng.bit_generator.state),
-                data_time=warm_time,
-                key=warm_start_key(sc),
-            )
+            found = self.compute(ctx)
         return replace(
             ctx,
             weights=jnp.asarray(found.weights),
             data_time=ctx.data_time + found.data_time,
             reusable_warm_start=found,
+        )
+
+    def compute(self, ctx: Context) -> WarmStart:
+        """The warm start from ``ctx`` (its generator advances), as a reusable
+        :class:`WarmStart`."""
+        sc = ctx.scenario
+        ctx.say(
+            f"warm start: {self.spec.rounds} policy-iteration rounds with λx = 0 (banks of "
+            f"{sc.learner.bank.windows} windows in ‖x‖ <= {self.spec.radius:g})"
+        )
+        w, warm_time = pi_warm_start(
+            sc,
+            ctx.built.plant,
+            ctx.bank_controller,
+            ctx.built.design,
+            ctx.weights,
+            ctx.bank_arguments(),
+            spec=self.spec,
+        )
+        return WarmStart(
+            weights=np.asarray(w),
+            rng_state=dict(ctx.rng.bit_generator.state),
+            data_time=warm_time,
+            key=warm_start_key(sc),
         )
 
 
