@@ -258,13 +258,17 @@ def test_baseline_scenarios_change_only_the_law_and_the_cost() -> None:
                 for key in pt[section]
                 if pt[section][key] != b[section][key]
             }
-            assert changed == {
-                (sec, key)
-                for sec, vals in update.items()
-                for key in vals
-                if pt[sec][key] != vals[key]
-            }
-            assert sc.learner.policy_search_deadline_weight == 0.0  # no deadline: no term
+            expected = set()
+            for sec, vals in update.items():
+                for key, val in vals.items():
+                    if key == "search" and pt[sec][key]["kind"] == "none":
+                        continue  # no search: no deadline term to switch off
+                    new = {**pt[sec][key], **val} if isinstance(val, dict) else val
+                    if pt[sec][key] != new:
+                        expected.add((sec, key))
+            assert changed == expected
+            # no deadline: no term
+            assert sc.learner.search.kind == "none" or sc.learner.search.deadline_weight == 0.0
             assert sc.game.lambda_x == update["game"]["lambda_x"]
             assert sc.learner.law == update["learner"]["law"]
             # so it can start from PT-IRL's warm start
@@ -275,7 +279,7 @@ def test_baseline_scenarios_change_only_the_law_and_the_cost() -> None:
 
 def test_deadline_search_differs_from_policy_search_only_where_its_term_acts() -> None:
     plain, dl = (scenario_for(2.2, p) for p in ("policy-search", "deadline-search"))
-    assert dl.learner.policy_search_deadline_weight == DEADLINE_WEIGHT > 0
+    assert dl.learner.search.deadline_weight == DEADLINE_WEIGHT > 0
     assert deadline_term_acts(dl)
     assert not deadline_term_acts(plain)
     assert run_key(dl) != run_key(plain)
@@ -637,7 +641,7 @@ def test_the_seed_reaches_every_scenario_and_the_default_is_the_built_in_one() -
     for p in PROTOCOLS:
         assert scenario_for(2.2, p, seed=7).seed == 7
         assert all(baseline_scenario(m, p, seed=7).seed == 7 for m in BASELINES)
-    assert variant_scenario({"learner": {"bank_windows": 300}}, quick=True, seed=7).seed == 7
+    assert variant_scenario({"learner": {"bank": {"windows": 300}}}, quick=True, seed=7).seed == 7
     # ... and the manifest's scenarios carry the reproduction's seed
     repro = Reproduction(
         quick=True,

@@ -50,7 +50,7 @@ What is run
       closed-loop cost of controlled experiments (:mod:`ptirl.learner.search`), and the
       searched policy acts for the whole run. A fourth, ``"deadline-search"``, is the same
       search with the design's deadline priced in its objective
-      (``learner.policy_search_deadline_weight`` = ``DEADLINE_WEIGHT``); the baselines,
+      (``learner.search.deadline_weight`` = ``DEADLINE_WEIGHT``); the baselines,
       which have no deadline, keep the plain search there.
     * At ``T_p = 2.2``, the policy at the start of the online run of each protocol with the
       critic switched off (what online learning adds; not for ``"policy-search"``, whose

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ptirl.experiments.scenario import BUILTIN, Scenario, updated
+from ptirl.experiments.scenario import BUILTIN, FiniteDifferenceSpec, Scenario, merged, updated
 
 __all__ = [
     "BASELINES",
@@ -83,17 +83,17 @@ BASELINES: dict[str, dict[str, dict[str, Any]]] = {
         "learner": {
             "law": "fixed_time",
             "gain": FIXED_TIME_GAIN,
-            "policy_search_deadline_weight": 0.0,
+            "search": {"deadline_weight": 0.0},
         },
         "game": {"lambda_x": FIXED_TIME_LAMBDA_X},
     },
     "adp-irl": {
-        "learner": {"law": "gradient", "gain": GRADIENT_GAIN, "policy_search_deadline_weight": 0.0},
+        "learner": {"law": "gradient", "gain": GRADIENT_GAIN, "search": {"deadline_weight": 0.0}},
         "game": {"lambda_x": 0.0},
     },
 }
 #: Weight β of the deadline term of the ``deadline-search`` protocol
-#: (``learner.policy_search_deadline_weight``): the round number of the first deadline-term
+#: (``learner.search.deadline_weight``): the round number of the first deadline-term
 #: probe (research/deadline_search.py, a hinge), kept for this form before it was measured.
 #: docs/results.md shows β = 3, 10, 30 and 100.
 DEADLINE_WEIGHT = 10.0
@@ -249,7 +249,7 @@ PROTOCOLS: dict[str, Protocol] = {
         "on 16 controlled 4 s experiments from Ω, no f) on the same quadratic basis; the "
         "searched policy acts for the whole run while the online critic learns alongside, "
         "because the critic's own fixed point is a worse policy (docs/results.md)",
-        {"policy_iterations": 0, "policy_search_iterations": 100},
+        {"policy_iterations": 0, "search": {"kind": "finite-difference", "iterations": 100}},
     ),
     "deadline-search": Protocol(
         "deadline-search",
@@ -261,8 +261,11 @@ PROTOCOLS: dict[str, Protocol] = {
         "`policy-search`'s. The baselines have no deadline and keep the plain search",
         {
             "policy_iterations": 0,
-            "policy_search_iterations": 100,
-            "policy_search_deadline_weight": DEADLINE_WEIGHT,
+            "search": {
+                "kind": "finite-difference",
+                "iterations": 100,
+                "deadline_weight": DEADLINE_WEIGHT,
+            },
         },
     ),
 }
@@ -284,7 +287,7 @@ HEADLINE_PROTOCOL = "warm-start"
 MULTI_IC_PROTOCOLS = (HEADLINE_PROTOCOL, "deadline-search")
 
 #: Coarser settings of ``--quick`` (CI smoke test): the numbers are not the reproduction's.
-QUICK_LEARNER = {"bank_windows": 250, "warm_start_rounds": 1}
+QUICK_LEARNER = {"bank": {"windows": 250}, "warm_start": {"rounds": 1}}
 QUICK_PI_ROUNDS = 1
 QUICK_SEARCH_ITERATIONS = 8
 QUICK_SIMULATION = {"horizon": 10.0, "dt": 2e-3}
@@ -293,12 +296,16 @@ QUICK_SIMULATION = {"horizon": 10.0, "dt": 2e-3}
 #: name -> (scenario updates by section, what changes).
 VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     "paper literal (W0 = 0, no warm start, no PI)": {
-        "learner": {"warm_start": "none", "policy_iterations": 0, "initial_weights": "zero"}
+        "learner": {
+            "warm_start": {"kind": "none"},
+            "policy_iterations": 0,
+            "initial_weights": "zero",
+        }
     },
     "paper literal, online recording while t <= T_E": {
         "learner": {
             "data": "online",
-            "warm_start": "none",
+            "warm_start": {"kind": "none"},
             "policy_iterations": 0,
             "initial_weights": "zero",
         }
@@ -311,7 +318,7 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     "offline-pi, 6 PI rounds": {"learner": {"policy_iterations": 6}},
     "offline-pi, no probing": {"learner": {"probe_amplitude": 0.0}},
     "offline-pi, no off-policy correction": {"learner": {"off_policy": "off"}},
-    "offline-pi, bank radius 1": {"learner": {"bank_radius": 1.0}},
+    "offline-pi, bank radius 1": {"learner": {"bank": {"radius": 1.0}}},
     "offline-pi, α_c from the stack's σ_min": {"learner": {"sigma_min_source": "stack"}},
     "warm-start, quadratic + quartic basis": {
         "learner": {"policy_iterations": 0},
@@ -334,19 +341,21 @@ VARIANTS: dict[str, dict[str, dict[str, Any]]] = {
     },
     # why the searched policy keeps acting: the online critic's own fixed point
     "policy-search, handed to the online critic at t = 0 (policy_search_until = 0)": {
-        "learner": {**PROTOCOLS["policy-search"].learner, "policy_search_until": 0.0}
+        "learner": {
+            **PROTOCOLS["policy-search"].learner,
+            "search": {**PROTOCOLS["policy-search"].learner["search"], "until": 0.0},
+        }
     },
     # App. B: the Koopman warm start on the manipulator does not certify (2‖P‖c_K > λ_min(Q),
     # `ptirl warmstart paper-tp2.2`), so these proceed without the certificate and say so
     "Koopman warm start (App. B, uncertified), no PI": {
         "learner": {
-            "warm_start": "koopman",
+            "warm_start": {"kind": "koopman", "proceed_without_certificate": True},
             "policy_iterations": 0,
-            "proceed_without_certificate": True,
         }
     },
     "Koopman warm start (App. B, uncertified), then offline PI": {
-        "learner": {"warm_start": "koopman", "proceed_without_certificate": True}
+        "learner": {"warm_start": {"kind": "koopman", "proceed_without_certificate": True}}
     },
 }
 
@@ -361,14 +370,14 @@ def scenario_for(deadline: float, protocol: str, *, quick: bool = False, seed: i
     data = base.model_dump()
     data["name"] = f"{base.name}-{protocol}" + ("-quick" if quick else "")
     data["seed"] = seed
-    data["learner"].update(PROTOCOLS[protocol].learner)
+    data = merged(data, {"learner": PROTOCOLS[protocol].learner})
     data["basis"].update(PROTOCOLS[protocol].basis)
     if quick:
-        data["learner"].update(QUICK_LEARNER)
+        data = merged(data, {"learner": QUICK_LEARNER})
         if data["learner"]["policy_iterations"] > 0:
             data["learner"]["policy_iterations"] = QUICK_PI_ROUNDS
-        if data["learner"]["policy_search_iterations"] > 0:
-            data["learner"]["policy_search_iterations"] = QUICK_SEARCH_ITERATIONS
+        if data["learner"]["search"]["kind"] != "none":
+            data["learner"]["search"]["iterations"] = QUICK_SEARCH_ITERATIONS
         data["simulation"].update(QUICK_SIMULATION)
     return Scenario.model_validate(data)
 
@@ -381,7 +390,10 @@ def baseline_scenario(
     if method not in BASELINES:
         raise ValueError(f"method = {method!r}; the baselines are {', '.join(BASELINES)}")
     sc = scenario_for(BASELINE_DEADLINE, protocol, quick=quick, seed=seed)
-    return updated(sc, {**BASELINES[method], "name": f"{sc.name}-{method}"})
+    update = dict(BASELINES[method])
+    if sc.learner.search.kind == "none":  # no search: no deadline term to switch off
+        update["learner"] = {k: v for k, v in update["learner"].items() if k != "search"}
+    return updated(sc, {**update, "name": f"{sc.name}-{method}"})
 
 
 def initial_states(
@@ -410,8 +422,8 @@ def variant_scenario(
     the T_p = 2.2 s ``offline-pi`` scenario (``--quick``: the quick search budget)."""
     base = scenario_for(2.2, "offline-pi", quick=quick, seed=seed)
     sc = updated(base, {**update, "name": f"{base.name}-variant"})
-    if quick and sc.learner.policy_search_iterations > 0:
-        sc = updated(sc, {"learner": {"policy_search_iterations": QUICK_SEARCH_ITERATIONS}})
+    if quick and isinstance(sc.learner.search, FiniteDifferenceSpec):
+        sc = updated(sc, {"learner": {"search": {"iterations": QUICK_SEARCH_ITERATIONS}}})
     return sc
 
 

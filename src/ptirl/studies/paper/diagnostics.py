@@ -140,7 +140,7 @@ def deadline_search_facts(repro: Reproduction) -> dict[str, Any] | None:
     after = np.linalg.norm(tr.x, axis=1)[tr.t >= 2.2]
     peak = float(np.max(after)) if after.size else float("nan")
     return {
-        "deadline_weight": PROTOCOLS["deadline-search"].learner["policy_search_deadline_weight"],
+        "deadline_weight": PROTOCOLS["deadline-search"].learner["search"]["deadline_weight"],
         "state_norm_at_2.2": float(rec.row["state_norm_at_deadline"]),
         "claim_3_pass": verdict,
         "max_state_norm_after_T_p": peak,
@@ -179,7 +179,7 @@ def baseline_facts(repro: Reproduction) -> dict[str, Any]:
             ahead[protocol] = r
         elif r and max(r) < 1.0:
             behind.append(protocol)
-    searched = [p for p in behind if PROTOCOLS[p].learner.get("policy_search_iterations", 0)]
+    searched = [p for p in behind if "search" in PROTOCOLS[p].learner]
     return {
         "lambda_x_pt_irl": float(repro.designs[2.2].lambda_x),
         "lambda_x": {b: BASELINES[b]["game"]["lambda_x"] for b in BASELINES},

@@ -197,7 +197,7 @@ def _settings(
         "dt": base.simulation.dt,
         "r_x": base.simulation.r_x,
         "u_bar": list(base.game.u_bar),
-        "bank_windows": base.learner.bank_windows,
+        "bank_windows": base.learner.bank.windows,
         "variants_run": variants,
         "jobs": jobs,
         "seed": seed,
