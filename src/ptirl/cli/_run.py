@@ -125,6 +125,8 @@ def draw_run_figures(
         r_x=scenario.simulation.r_x,
         sigma_req=scenario.design.sigma_req,
         bank_sigma=metrics.get("sigma_min") if scenario.learner.data == "bank" else None,
+        summary=summary,
+        plant_model=scenario.plant.model,
     )
 
 

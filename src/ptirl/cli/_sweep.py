@@ -237,6 +237,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
                 u_bar=spec.scenario.game.u_bar,
                 r_x=spec.scenario.simulation.r_x,
                 fraction=spec.min_deadline.fraction if spec.min_deadline else 0.95,
+                plant_model=spec.scenario.plant.model,
             )
 
     reason = None

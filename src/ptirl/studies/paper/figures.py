@@ -81,10 +81,7 @@ def figure_builders(repro: Reproduction) -> dict[str, Callable[[], Any]]:
         panels_w = []
         for d, rec in avail.items():
             res = repro.designs[d]
-            marks = [
-                (float(res.T), f"T = {res.T:g} s"),
-                (float(res.T_W), f"$T_W$ = {res.T_W:.3g} s"),
-            ]
+            marks = plotting.design_marks(res, deadline=True)
             panels_w.append((f"$T_p$ = {d:g} s", rec.result.trajectory, marks))
         builders["critic_weights"] = lambda: plotting.plot_weight_groups(
             panels_w, labels, weight_groups(labels)
@@ -92,10 +89,16 @@ def figure_builders(repro: Reproduction) -> dict[str, Callable[[], Any]]:
         panels = [
             (f"PT-IRL, $T_p$ = {d:g} s", rec.result.trajectory, d) for d, rec in avail.items()
         ]
-        builders["states"] = lambda: plotting.plot_states_deadlines(panels, r_x=r_x)
-        builders["controls"] = lambda: plotting.plot_controls_deadlines(panels, u_bar)
+        designs = [repro.designs[d] for d in avail]
+        bounds = plotting.exogenous_bounds(any_rec.result.assumptions)
+        builders["states"] = lambda: plotting.plot_states_deadlines(
+            panels, r_x=r_x, designs=designs
+        )
+        builders["controls"] = lambda: plotting.plot_controls_deadlines(
+            panels, u_bar, designs=designs, attack_bound=bounds["attack_bound"]
+        )
         builders["attack_disturbance"] = lambda: plotting.plot_exogenous(
-            any_rec.result.trajectory, list(DEADLINES)
+            any_rec.result.trajectory, list(DEADLINES), **bounds
         )
     for protocol in (p for p in repro.protocols if p in MULTI_IC_PROTOCOLS):
         ic_panels = []
