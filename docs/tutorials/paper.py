@@ -26,7 +26,9 @@ from ptirl.experiments.scenario import Scenario, load_scenario
 
 paper = load_scenario("paper-tp2.2")
 # Shorter data protocol (the only change): validated like any scenario.
-learner = {**paper.learner.model_dump(), "bank_windows": 200, "warm_start_rounds": 2}
+learner = paper.learner.model_dump()
+learner["bank"]["windows"] = 200
+learner["warm_start"]["rounds"] = 2
 learner["policy_iterations"] = 1
 scenario = Scenario.model_validate({**paper.model_dump(), "learner": learner})
 

@@ -74,8 +74,10 @@ FIGURES = Path(os.environ.get("PTIRL_FIGURES", HERE / "figures" / "sweep"))
 
 # The scenario: paper-tp2.2 with a shorter data protocol (the only change to it).
 paper = load_scenario("paper-tp2.2")
-SHORT = {"bank_windows": 200, "warm_start_rounds": 2, "policy_iterations": 0}
-learner = {**paper.learner.model_dump(), **SHORT}
+learner = paper.learner.model_dump()
+learner["bank"]["windows"] = 200
+learner["warm_start"]["rounds"] = 2
+learner["policy_iterations"] = 0
 scenario = Scenario.model_validate({**paper.model_dump(), "learner": learner})
 
 # The sweep, as the fields of a [sweep] table (SweepSpec validates them).
@@ -246,7 +248,8 @@ print(
     f"""
 the same study from the command line (the file gives the sweep's fields; flags override):
   ptirl scenario show paper-tp2.2 > sweep.toml
-  # in its [learner] table: {", ".join(f"{k} = {v}" for k, v in SHORT.items())}
+  # in it: [learner] policy_iterations = 0, [learner.bank] windows = 200,
+  #        [learner.warm_start] rounds = 2
   # append:
 {table}
   ptirl sweep sweep.toml --out runs/sweep-tutorial
