@@ -9,7 +9,7 @@ import pytest
 import scipy.integrate
 import scipy.linalg
 
-import ptirl._jax  # noqa: F401
+import ptirl  # noqa: F401  (float64 on import)
 
 # isort: split
 import jax

@@ -9,7 +9,7 @@ gym = pytest.importorskip(
     "gymnasium", reason="the Gymnasium environment needs the extra: pip install 'ptirl[gym]'"
 )
 
-import ptirl._jax  # noqa: E402, F401
+import ptirl  # noqa: E402, F401  (float64 on import)
 
 # isort: split
 import jax.numpy as jnp  # noqa: E402

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from ptirl.basis import PolynomialBasis, RBFBasis
-from ptirl.experiments import protocol, runner
+from ptirl.experiments import runner
 from ptirl.experiments.references import evaluate_policy
 from ptirl.experiments.scenario import BUILTIN, Scenario, updated
 from ptirl.game import saddle_policies
 from ptirl.learner import damping_weights
+from ptirl.signals import ZeroSignal
 from ptirl.studies.paper.config import scenario_for
 from tests_support import linear_scenario_dict
 
@@ -140,8 +141,8 @@ def _warm_start_policy_run(seed: int, initial_weights: str) -> np.ndarray:
         built.game,
         np.asarray(sc.simulation.x0)[None],
         ws.weights,
-        attack=protocol._zero(plant.n_input),
-        disturbance=protocol._zero(plant.n_disturbance),
+        attack=ZeroSignal(plant.n_input),
+        disturbance=ZeroSignal(plant.n_disturbance),
         horizon=4.0,
         dt=1e-3,
     )

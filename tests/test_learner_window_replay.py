@@ -19,7 +19,7 @@ from ptirl.learner import (
     window_init,
     window_push,
 )
-from ptirl.learner.replay import _hopeless, _ritz_bounds, _swap, record
+from ptirl.learner.replay import cannot_improve, ritz_bounds, best_swap, record
 
 
 def _run_window(phis: np.ndarray, costs: np.ndarray, dt: float, n_window: int):
@@ -164,16 +164,16 @@ def test_the_screened_maximize_policy_keeps_exactly_the_unscreened_stack(
     )
     rows = np.concatenate([bank[k:], bank])
     shipped = _scan(lambda st, w, c: record(st, w, c, jnp.asarray(True), "maximize"), start, rows)
-    plain = _scan(lambda st, w, c: _swap(st, w, c), start, rows)
+    plain = _scan(lambda st, w, c: best_swap(st, w, c), start, rows)
     np.testing.assert_array_equal(np.asarray(shipped.omega), np.asarray(plain.omega))
     np.testing.assert_array_equal(np.asarray(shipped.target), np.asarray(plain.target))
 
     # count the offers the screen skips on the unscreened path's stacks, and check that each
     # skipped offer is one the unscreened policy also declines
     def step(st: ReplayStack, row: tuple[jnp.ndarray, jnp.ndarray]) -> Any:
-        nxt = _swap(st, row[0], row[1])
+        nxt = best_swap(st, row[0], row[1])
         kept = jnp.all(nxt.omega == st.omega)
-        return nxt, (_hopeless(st, row[0]), kept)
+        return nxt, (cannot_improve(st, row[0]), kept)
 
     _, (skipped, kept) = jax.jit(
         lambda st: jax.lax.scan(step, st, (jnp.asarray(rows), jnp.zeros(len(rows))))
@@ -190,7 +190,7 @@ def test_the_screen_works_for_a_one_function_basis() -> None:
     rows = 0.1 * np.random.default_rng(5).normal(size=(120, 1))
     start = ReplayStack(jnp.asarray(rows[:8]), jnp.zeros(8), jnp.ones(8, dtype=bool))
     shipped = _scan(lambda s, w, c: record(s, w, c, jnp.asarray(True), "maximize"), start, rows)
-    plain = _scan(lambda s, w, c: _swap(s, w, c), start, rows)
+    plain = _scan(lambda s, w, c: best_swap(s, w, c), start, rows)
     np.testing.assert_array_equal(np.asarray(shipped.omega), np.asarray(plain.omega))
     assert not np.array_equal(np.asarray(shipped.omega), rows[:8])  # offers were taken
     stack = select_informative(jnp.asarray(rows), jnp.zeros(120), 8)
@@ -214,12 +214,12 @@ def test_the_screen_s_bound_is_an_upper_bound_on_every_candidate(
     omega = rng.normal(size=(k, n)) * scale
     new = rng.normal(size=n) * scale
     stack = ReplayStack(jnp.asarray(omega), jnp.zeros(k), jnp.ones(k, dtype=bool))
-    bound, lam_g = (np.asarray(v) for v in _ritz_bounds(stack, jnp.asarray(new)))
+    bound, lam_g = (np.asarray(v) for v in ritz_bounds(stack, jnp.asarray(new)))
     gram = omega.T @ omega
     cands = gram[None] - np.einsum("ki,kj->kij", omega, omega) + np.outer(new, new)[None]
     lam = np.linalg.eigvalsh(cands)[:, 0]
     tol = 1e-12 * np.abs(lam_g[-1])
     assert np.all(bound >= lam - tol)
     np.testing.assert_allclose(lam_g, np.linalg.eigvalsh(gram), rtol=1e-10, atol=tol)
-    if bool(_hopeless(stack, jnp.asarray(new))):
+    if bool(cannot_improve(stack, jnp.asarray(new))):
         assert np.all(lam < np.linalg.eigvalsh(gram)[0])

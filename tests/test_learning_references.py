@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-import ptirl._jax  # noqa: F401
+import ptirl  # noqa: F401  (float64 on import)
 
 # isort: split
 import jax.numpy as jnp

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-import ptirl._jax  # noqa: F401
+import ptirl  # noqa: F401  (float64 on import)
 
 # isort: split
 import jax.numpy as jnp

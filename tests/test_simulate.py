@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-import ptirl._jax  # noqa: F401
+import ptirl  # noqa: F401  (float64 on import)
 
 # isort: split
 import jax.numpy as jnp

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-import ptirl._jax  # noqa: F401
+import ptirl  # noqa: F401  (float64 on import)
 
 # isort: split
 import jax

@@ -87,7 +87,7 @@ def informativity(stack: ReplayStack) -> tuple[jnp.ndarray, jnp.ndarray]:
     return _sigma_from_eigs(jnp.linalg.eigvalsh(_gram(stack.omega, stack.filled)))
 
 
-def _swap(s: ReplayStack, omega: jnp.ndarray, target: jnp.ndarray) -> ReplayStack:
+def best_swap(s: ReplayStack, omega: jnp.ndarray, target: jnp.ndarray) -> ReplayStack:
     """The ``"maximize"`` policy on a full stack: replace the stored window whose
     replacement by ``omega`` raises ``σ_min`` the most, if any does."""
     gram = _gram(s.omega, s.filled)
@@ -106,20 +106,20 @@ def _swap(s: ReplayStack, omega: jnp.ndarray, target: jnp.ndarray) -> ReplayStac
 
 
 def _screened_swap(s: ReplayStack, omega: jnp.ndarray, target: jnp.ndarray) -> ReplayStack:
-    """:func:`_swap`, with the offers that cannot replace anything skipped cheaply.
+    """:func:`best_swap`, with the offers that cannot replace anything skipped cheaply.
 
-    The k candidate eigenproblems of :func:`_swap` are most of a data bank's selection time,
+    The k candidate eigenproblems of :func:`best_swap` are most of a data bank's selection time,
     and about half of the offers replace nothing. By Rayleigh-Ritz,
     ``λ_min(M_j) ≤ λ_min(VᵀM_jV)`` for the 2×2 compression of
     ``M_j = G − ω_jω_jᵀ + ωωᵀ`` on the two lowest eigenvectors ``V`` of the Gram matrix
     ``G``. When that bound is below ``λ_min(G) = σ_min²`` for every ``j`` (by the margin
-    :data:`_SCREEN_MARGIN`), no candidate can win and :func:`_swap` would keep the stack: the
-    decision, and so the stack, is exactly :func:`_swap`'s (tests/test_learner_window_replay).
+    :data:`_SCREEN_MARGIN`), no candidate can win and :func:`best_swap` would keep the stack: the
+    decision, and so the stack, is exactly :func:`best_swap`'s (tests/test_learner_window_replay).
     """
-    return jax.lax.cond(_hopeless(s, omega), lambda q: q, lambda q: _swap(q, omega, target), s)
+    return jax.lax.cond(cannot_improve(s, omega), lambda q: q, lambda q: best_swap(q, omega, target), s)
 
 
-def _ritz_bounds(s: ReplayStack, omega: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+def ritz_bounds(s: ReplayStack, omega: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     """``(λ_min(VᵀM_jV) for each j, eigenvalues of G)`` for :func:`_screened_swap` (for a
     one-function basis ``V = [1]`` and the "bound" is ``M_j`` itself)."""
     gram = _gram(s.omega, s.filled)
@@ -135,9 +135,9 @@ def _ritz_bounds(s: ReplayStack, omega: jnp.ndarray) -> tuple[jnp.ndarray, jnp.n
     return 0.5 * (a + d) - jnp.sqrt(0.25 * (a - d) ** 2 + b**2), lam_g
 
 
-def _hopeless(s: ReplayStack, omega: jnp.ndarray) -> jnp.ndarray:
+def cannot_improve(s: ReplayStack, omega: jnp.ndarray) -> jnp.ndarray:
     """True when no stored window's replacement by ``omega`` can raise ``σ_min``."""
-    bound, lam_g = _ritz_bounds(s, omega)
+    bound, lam_g = ritz_bounds(s, omega)
     return jnp.max(bound) < lam_g[0] - _SCREEN_MARGIN * jnp.abs(lam_g[-1])
 
 
