@@ -3,7 +3,7 @@
 ``select_informative`` runs the ``"maximize"`` recording policy twice over a bank. On a full
 stack each offer used to solve one eigenproblem per stored window; the shipped policy first
 checks a Rayleigh-Ritz bound and skips the offers that cannot replace anything
-(``ptirl.learner.replay._screened_swap``). This times both on the same bank of the paper's
+(``ptirl.learner.replay.cannot_improve``). This times both on the same bank of the paper's
 manipulator (``paper-tp2.2``, 600 windows in ‖x‖ ≤ 2 under the scenario's initial weights,
 k = 200), alternately, checks that the two stacks are equal bit for bit, and reports the
 share of offers skipped. Times are medians of ``--repeat`` calls after compilation; compare
@@ -28,16 +28,16 @@ import numpy as np
 
 from ptirl import BUILTIN
 from ptirl.experiments import protocol as P
-from ptirl.experiments import runner as R
-from ptirl.learner.replay import ReplayStack, _hopeless, _swap, record, select_informative
+from ptirl.experiments.build import build_scenario, scenario_controller
+from ptirl.learner.replay import ReplayStack, best_swap, cannot_improve, record, select_informative
 
 
 def _unscreened(omega: jnp.ndarray, target: jnp.ndarray, k: int, passes: int = 2):
     """``select_informative`` before the screen: the first ``k`` windows fill the stack (what
-    the policy's append does), then every offer goes to :func:`_swap`, ``passes`` times."""
+    the policy's append does), then every offer goes to :func:`best_swap`, ``passes`` times."""
 
     def body(st: ReplayStack, row: tuple[jnp.ndarray, jnp.ndarray]):
-        return _swap(st, row[0], row[1]), None
+        return best_swap(st, row[0], row[1]), None
 
     @jax.jit
     def run(om: jnp.ndarray, tg: jnp.ndarray) -> ReplayStack:
@@ -57,10 +57,10 @@ def main() -> None:
     args = ap.parse_args()
 
     sc = BUILTIN["paper-tp2.2"]
-    built = R._build(sc)
-    ctrl = replace(R._controller(sc, built), off_policy=sc.learner.off_policy)
+    built = build_scenario(sc)
+    ctrl = replace(scenario_controller(sc, built), off_policy=sc.learner.off_policy)
     rng = np.random.default_rng(sc.seed)
-    x0s = P.sample_ball(sc.learner.bank_windows, built.plant.n_state, sc.learner.bank_radius, rng)
+    x0s = P.sample_ball(sc.learner.bank.windows, built.plant.n_state, sc.learner.bank.radius, rng)
     omega, target = P.collect_bank(built.plant, ctrl, jnp.asarray(built.weights), x0s)
     k = sc.design.stack_size
 
@@ -82,7 +82,7 @@ def main() -> None:
     # the share of offers to a full stack that the screen skips, along the shipped path
     def count(st: ReplayStack, row: tuple[jnp.ndarray, jnp.ndarray]):
         full = jnp.sum(st.filled) >= st.size
-        skip = full & _hopeless(st, row[0])
+        skip = full & cannot_improve(st, row[0])
         return record(st, row[0], row[1], jnp.asarray(True), "maximize"), (full, skip)
 
     @jax.jit

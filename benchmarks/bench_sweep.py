@@ -43,7 +43,7 @@ import numpy as np
 import ptirl
 import ptirl.learner.critic as critic_module
 from ptirl import BUILTIN, DesignParameters, DesignResult, PaperAttack, PaperDisturbance, Scenario
-from ptirl.experiments import runner as R
+from ptirl.experiments import build
 from ptirl.experiments.batch import (
     BatchSimulator,
     ChunkTask,
@@ -51,11 +51,10 @@ from ptirl.experiments.batch import (
     LocalExecutor,
     RunInputs,
     SimulatorConfig,
-    _controller,
-    _loss_terms_fast,
 )
 from ptirl.experiments.protocol import build_stack
-from ptirl.experiments.sweep import SweepSpec, _draw, run_sweep
+from ptirl.experiments.sweep import SweepSpec, draw_runs, run_sweep
+from ptirl.learner.prox import loss_terms
 from ptirl.simulate import make_simulator
 
 W_FIXED = np.array([3.0, 0.5, 0.2, 0.1, 2.0, 0.1, 0.2, 0.4, 0.05, 0.3])
@@ -78,10 +77,11 @@ def _median_time(fn: Any, repeat: int) -> tuple[float, list[float]]:
 
 def setup() -> dict[str, Any]:
     sc = BUILTIN["paper-tp2.2"]
-    plant = R.build_plant(sc)
-    basis = R.build_basis(sc, plant.n_state)
+    plant = build.build_plant(sc)
+    basis = build.build_basis(sc, plant.n_state)
     res = design_for(sc, basis.size)
-    ctrl = _controller(sc, plant, basis, res.lambda_x, R.build_critic(sc, res))
+    game = build.build_game(sc, plant, res.lambda_x)
+    ctrl = build.build_controller(sc, plant, basis, game, build.build_critic(sc, res))
     stack = build_stack(
         plant,
         ctrl,
@@ -126,7 +126,7 @@ def single_run(env: dict[str, Any], repeat: int) -> dict[str, Any]:
 
 def _inputs(env: dict[str, Any], b: int, n_steps: int) -> RunInputs:
     sc, res = env["sc"], env["res"]
-    draws = _draw(SweepSpec(scenario=sc, n_runs=b), b, None, 0)
+    draws = draw_runs(SweepSpec(scenario=sc, n_runs=b), b, None, 0)
     return RunInputs(
         x0=draws.x0,
         attack=draws.attack,
@@ -229,7 +229,7 @@ def ceiling(env: dict[str, Any], size: int, seconds: float, repeat: int) -> dict
 
     def one_iteration(w: Any) -> Any:
         e = jnp.concatenate([w @ stack.T, jnp.sum(online * w, -1, keepdims=True)], -1) + target
-        val, g_e, c_e = _loss_terms_fast(e, exps)
+        val, g_e, c_e = loss_terms(e, exps, fast=True)
         grad = g_e[:, :-1] @ stack + g_e[:, -1:] * online + inv * (w - W_FIXED)
         packed = c_e[:, :-1] @ outer + c_e[:, -1:] * online[:, upper[0]] * online[:, upper[1]]
         hess = jnp.zeros((size, n, n)).at[:, upper[0], upper[1]].set(packed)
@@ -272,7 +272,7 @@ def newton_iterations(env: dict[str, Any], seconds: float) -> dict[str, float]:
     ``prox_step`` with counters; the numbers it computes are the same)."""
     counts: list[tuple[int, int]] = []
     original = critic_module.prox_step
-    losses = critic_module._loss_terms
+    losses = loss_terms
 
     def counted(weights, omega, target, mask, step, exponents, *, max_iter=40, xtol=1e-12):  # type: ignore[no-untyped-def]
         w_mask = mask.astype(weights.dtype)

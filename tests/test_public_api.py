@@ -83,18 +83,12 @@ def test_subpackages_are_attributes_and_unknown_names_raise() -> None:
 ALLOWLIST: frozenset[tuple[str, str]] = frozenset(
     {
         # The pipeline (runner, scenario, sweep, batch): public stages and factory to come.
-        ("benchmarks/bench_replay.py", "ptirl.experiments.runner._build"),
-        ("benchmarks/bench_replay.py", "ptirl.experiments.runner._controller"),
-        ("benchmarks/bench_sweep.py", "ptirl.experiments.batch._controller"),
-        ("benchmarks/bench_sweep.py", "ptirl.experiments.batch._loss_terms_fast"),
-        ("benchmarks/bench_sweep.py", "ptirl.experiments.sweep._draw"),
         ("tests/test_initial_weights.py", "ptirl.experiments.runner._build"),
         ("tests/test_sweep.py", "ptirl.cli._sweep"),
         ("tests/test_sweep.py", "ptirl.experiments.runner._check_trajectory"),
         ("tests/test_sweep.py", "ptirl.experiments.runner._design"),
         ("tests/test_warm_start_reuse.py", "ptirl.experiments.runner._build"),
         # The one closed loop and the one prox solver (simulate, protocol, critic).
-        ("benchmarks/bench_sweep.py", "ptirl.learner.critic._loss_terms"),
         ("tests/test_initial_weights.py", "ptirl.experiments.protocol._zero"),
         # The replay stack's screening helpers (learner/replay.py), tested and timed directly.
         ("benchmarks/bench_replay.py", "ptirl.learner.replay._hopeless"),

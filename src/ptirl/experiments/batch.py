@@ -36,18 +36,12 @@ import jax.numpy as jnp
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from ptirl.experiments import runner as R
+from ptirl.experiments import build
 from ptirl.experiments.scenario import Scenario
-from ptirl.learner import IRLController, ReplayStack
-from ptirl.learner.critic import (
-    CriticLaw,
-    FixedTimeCritic,
-    GradientCritic,
-    PredefinedTimeCritic,
-)
+from ptirl.learner import ReplayStack
+from ptirl.learner.critic import CriticLaw
 from ptirl.learner.prox import batchable_prox_step, batched_prox_step
-from ptirl.plants.base import ControlAffinePlant
-from ptirl.signals import DecayingMultiSine, MultiSineProbe, PaperAttack, PaperDisturbance
+from ptirl.signals import DecayingMultiSine, PaperAttack, PaperDisturbance
 from ptirl.simulate import Sample, closed_loop, controller_law
 
 __all__ = [
@@ -67,6 +61,7 @@ __all__ = [
     "batched_prox_step",
     "certified_bound",
     "multisine",
+    "pad_batch",
     "params_of",
     "run_chunk",
 ]
@@ -167,48 +162,6 @@ class _BatchCritic(CriticLaw):
         )
 
 
-def _template_critic(sc: Scenario) -> CriticLaw:
-    p = sc.design
-    if sc.learner.law == "predefined_time":
-        return PredefinedTimeCritic(gain=1.0, gamma1=p.gamma1, gamma2=p.gamma2)
-    if sc.learner.law == "fixed_time":
-        return FixedTimeCritic(gain=1.0, gamma1=p.gamma1, gamma2=p.gamma2)
-    return GradientCritic(gain=1.0)
-
-
-def _probe(sc: Scenario, n_input: int) -> MultiSineProbe | None:
-    lrn = sc.learner
-    if lrn.probe_amplitude <= 0:
-        return None
-    return MultiSineProbe(
-        amplitude=lrn.probe_amplitude, freqs=R.PROBE_FREQUENCIES, dim=n_input, seed=sc.seed
-    )
-
-
-def _controller(
-    sc: Scenario, plant: ControlAffinePlant, basis: Any, lambda_x: float, critic: CriticLaw | None
-) -> IRLController:
-    """The controller ``ptirl run`` simulates (``runner.run_scenario``), for a given critic."""
-    lrn, params, dt = sc.learner, sc.design, sc.simulation.dt
-    return IRLController(
-        basis=basis,
-        game=R.build_game(sc, plant, lambda_x),
-        input_map=plant.input_map,
-        disturbance_map=plant.disturbance_map,
-        critic=critic,
-        dt=dt,
-        window_steps=round(params.window / dt),
-        recording="none" if lrn.data == "bank" else lrn.recording,
-        record_until=params.informativity_time,
-        record_every=lrn.record_every,
-        learn_from=lrn.learn_from,
-        probe=_probe(sc, plant.n_input),
-        probe_until=params.informativity_time,
-        off_policy="off",
-        online_term=lrn.online_term,
-    )
-
-
 class SimulatorConfig(BaseModel):
     """Everything that fixes one compiled batch program (JSON: sent to Dask workers)."""
 
@@ -232,17 +185,21 @@ class BatchSimulator:
     def __init__(self, config: SimulatorConfig) -> None:
         self.config = config
         sc = config.scenario
-        self.plant = R.build_plant(sc)
-        self.basis = R.build_basis(sc, self.plant.n_state)
-        self._law = _template_critic(sc)
-        self.template = _controller(sc, self.plant, self.basis, 0.0, self._law)
+        self.plant = build.build_plant(sc)
+        self.basis = build.build_basis(sc, self.plant.n_state)
+        # the scenario's law with gain 1: its exponents and name (the gain is a run input)
+        self._law = build.critic_law(sc, 1.0)
+        game = build.build_game(sc, self.plant, 0.0)  # λx and ū: run inputs
+        self.template = build.build_controller(sc, self.plant, self.basis, game, self._law)
         self._static_signals: dict[str, Callable[[Any], Any]] = {}
         for what, dim, paper in (
             ("attack", self.plant.n_input, PaperAttack),
             ("disturbance", self.plant.n_disturbance, PaperDisturbance),
         ):
             if getattr(config, what) == "static":
-                self._static_signals[what] = R._signal(getattr(sc.signals, what), dim, paper, what)
+                self._static_signals[what] = build.build_signal(
+                    getattr(sc.signals, what), dim, paper, what
+                )
         self.n_traces = 0
         self._run = jax.jit(jax.vmap(self._one, in_axes=(0, None)))
 
@@ -396,8 +353,10 @@ def _simulator(config_json: str) -> BatchSimulator:
         return _SIMULATORS[config_json]
 
 
-def _pad(tree: Any, size: int) -> Any:
-    """Pad the leading axis to ``size`` by repeating the last row (one compiled shape)."""
+def pad_batch(tree: Any, size: int) -> Any:
+    """Pad the leading axis of every array of ``tree`` to ``size`` by repeating its last row,
+    so every chunk of a sweep has one compiled shape (the outputs past the real runs are
+    dropped: :attr:`ChunkTask.n_valid`)."""
 
     def pad(a: np.ndarray) -> np.ndarray:
         a = np.asarray(a)

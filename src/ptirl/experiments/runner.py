@@ -31,7 +31,6 @@ from ptirl.experiments.build import (
     design_for,
     game_lambda_x,
     initial_weights,
-    one_line,
     scenario_controller,
 )
 from ptirl.experiments.metrics import (
@@ -109,13 +108,3 @@ __all__ = [
     "warm_start_critic",
     "warm_start_key",
 ]
-
-# The former private names, for callers outside this package's owners (reproduce, the
-# batched simulator, research scripts) until they move to the public ones above.
-_Built = Built
-_build = build_scenario
-_design = design_for
-_controller = scenario_controller
-_signal = build_signal
-_check_trajectory = check_trajectory
-_one_line = one_line

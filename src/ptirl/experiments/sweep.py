@@ -86,8 +86,8 @@ from ptirl.experiments.batch import (
     RunInputs,
     SignalParams,
     SimulatorConfig,
-    _pad,
     certified_bound,
+    pad_batch,
 )
 from ptirl.experiments.build import (
     build_plant,
@@ -122,6 +122,7 @@ __all__ = [
     "SweepResult",
     "SweepSpec",
     "data_protocol",
+    "draw_runs",
     "load_sweep",
     "run_sweep",
     "sample_initial_states",
@@ -608,7 +609,7 @@ class _Engine:
                         u_bar=cat["u_bar"][sl],
                         deadline_index=cat["deadline_index"][sl],
                     )
-                    tasks.append(ChunkTask(cfg, _pad(inputs, batch), bank.inputs(), len(own)))
+                    tasks.append(ChunkTask(cfg, pad_batch(inputs, batch), bank.inputs(), len(own)))
                     owners.append(own)
         except KeyboardInterrupt:
             self.interrupted = True
@@ -718,7 +719,14 @@ def _bound_column(kind: str, params: SignalParams, idx: np.ndarray) -> np.ndarra
     return certified_bound(np.asarray(params.amplitudes)[idx])
 
 
-def _draw(spec: SweepSpec, n: int, radii: Sequence[float] | None, key: int) -> _Draws:
+def draw_runs(spec: SweepSpec, n: int, radii: Sequence[float] | None, key: int) -> _Draws:
+    """The ``n`` runs' initial states and attack and disturbance parameters of ``spec``.
+
+    Initial states by ``spec.initial_states`` (on the shells ``radii`` when given), signals
+    by ``spec.attack`` and ``spec.disturbance`` around the scenario's nominal ones; every
+    draw from ``SeedSequence([spec.seed, key])`` (``key`` 0: the deadline grid, 1: the
+    minimum-deadline search), so the same call gives the same runs.
+    """
     sc = spec.scenario
     n_state = len(sc.simulation.x0)
     seeds = np.random.SeedSequence([spec.seed, key]).spawn(3)
@@ -772,7 +780,7 @@ def run_sweep(
     trajs: dict[str, np.ndarray] = {}
     planned = done = 0
     if spec.grid:
-        draws = _draw(spec, spec.n_runs, None, 0)
+        draws = draw_runs(spec, spec.n_runs, None, 0)
         idx = np.arange(spec.n_runs)
         jobs = [(m, 1.0, t, idx) for m in spec.method_list for t in spec.deadline_list]
         planned += len(jobs) * spec.n_runs
@@ -817,7 +825,7 @@ def _min_deadline(
     sc = spec.scenario
     radii = [float(r) for r in (md.radii or spec.initial_states.radii)]
     n_per = md.runs_per_radius
-    draws = _draw(spec, n_per * len(radii), radii, 1)
+    draws = draw_runs(spec, n_per * len(radii), radii, 1)
     groups = [np.nonzero(draws.radius == r)[0] for r in radii]
     low = md.low or (sc.design.informativity_time + sc.design.window + 0.05)
     high = md.high or min(10.0, spec.horizon_s)

@@ -95,11 +95,10 @@ __all__ = [
 
 
 def _built(sc: Scenario) -> Any:
-    """Every object of ``sc`` (plant, basis, design, game, signals), no data: the runner's
-    ``_build``, which has no public name yet."""
-    from ptirl.experiments.runner import _build
+    """Every object of ``sc`` (plant, basis, design, game, signals), no data."""
+    from ptirl.experiments.runner import build_scenario
 
-    return _build(sc)
+    return build_scenario(sc)
 
 
 @contextlib.contextmanager
