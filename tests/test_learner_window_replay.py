@@ -19,7 +19,7 @@ from ptirl.learner import (
     window_init,
     window_push,
 )
-from ptirl.learner.replay import cannot_improve, ritz_bounds, best_swap, record
+from ptirl.learner.replay import best_swap, cannot_improve, record, ritz_bounds
 
 
 def _run_window(phis: np.ndarray, costs: np.ndarray, dt: float, n_window: int):
