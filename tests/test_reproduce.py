@@ -264,7 +264,7 @@ def test_baseline_scenarios_change_only_the_law_and_the_cost() -> None:
                 for key in vals
                 if pt[sec][key] != vals[key]
             }
-            assert sc.learner.policy_search_deadline_weight == 0.0  # no deadline: no term
+            assert sc.learner.search.deadline_weight == 0.0  # no deadline: no term
             assert sc.game.lambda_x == update["game"]["lambda_x"]
             assert sc.learner.law == update["learner"]["law"]
             # so it can start from PT-IRL's warm start

@@ -48,7 +48,7 @@ from ptirl.experiments.runner import (
     run_key,
     run_prepared,
 )
-from ptirl.experiments.scenario import Scenario
+from ptirl.experiments.scenario import FiniteDifferenceSpec, KoopmanSpec, NoWarmStartSpec, Scenario
 from ptirl.studies.paper.certificates import certificate_check
 from ptirl.studies.paper.claims import (
     finite,
@@ -155,12 +155,13 @@ def variant_row(
     if b.norm_powers:
         basis += " + " + " + ".join(f"‖x‖^{p:g}" for p in b.norm_powers) + f" (ε = {b.norm_eps:g})"
     data = (
-        f"bank: {lrn.bank_windows} windows in ‖x‖ ≤ {lrn.bank_radius:g}, off-policy "
+        f"bank: {lrn.bank.windows} windows in ‖x‖ ≤ {lrn.bank.radius:g}, off-policy "
         f"{lrn.off_policy}"
         if lrn.data == "bank"
         else f"online recording ({lrn.recording}) while t ≤ T_E"
     )
     m = result.metrics if result is not None else {}
+    ws = lrn.warm_start
     return {
         "name": name,
         "basis": basis,
@@ -168,11 +169,10 @@ def variant_row(
         "pi_rounds": lrn.policy_iterations if lrn.data == "bank" else 0,
         "warm_start": (
             f"none ({_w0_text(lrn.initial_weights)})"
-            if lrn.warm_start == "none" or lrn.data != "bank"
-            else f"koopman ({lrn.koopman_trajectories} trajectories of {lrn.koopman_horizon:g} s)"
-            if lrn.warm_start == "koopman"
-            else f"{lrn.warm_start} ({lrn.warm_start_rounds} rounds from "
-            f"{_w0_text(lrn.initial_weights)})"
+            if isinstance(ws, NoWarmStartSpec) or lrn.data != "bank"
+            else f"koopman ({ws.trajectories} trajectories of {ws.horizon:g} s)"
+            if isinstance(ws, KoopmanSpec)
+            else f"{ws.kind} ({ws.rounds} rounds from {_w0_text(lrn.initial_weights)})"
         ),
         "probing": f"{lrn.probe_amplitude:g}",
         "status": "failed" if result is None else result.status,
@@ -212,7 +212,7 @@ def _applies_fixed_policy(sc: Scenario) -> bool:
     """True when a fixed policy acts for the whole run (the searched one), so the frozen-critic
     run would repeat the online run."""
     lrn = sc.learner
-    return lrn.policy_search_iterations > 0 and lrn.policy_search_until is None
+    return isinstance(lrn.search, FiniteDifferenceSpec) and lrn.search.until is None
 
 
 def deadline_task(
