@@ -5,7 +5,7 @@
 2-4 stay inside. All of them start from the ``"quadratic-pi"`` warm start (3 rounds of
 policy iteration with λx = 0 on banks of 600 windows in ‖x‖ ≤ 1, fitted by the
 predefined-time law). This script runs ``--rounds`` rounds at each seed, with the same
-controller, banks and fit as ``ptirl.experiments.runner.pi_warm_start`` (the first 3 rounds are the shipped
+controller, banks and fit as ``runner.pi_warm_start`` (the first 3 rounds are the shipped
 warm start's, bit for bit), and prints the weights after each round and the frozen policy's
 closed loop without attack from the multi-IC starts (12 s horizon cut to 4 s, 1 ms steps;
 model-based evaluation, for the reader).
