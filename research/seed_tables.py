@@ -15,82 +15,92 @@ import json
 import re
 from pathlib import Path
 
-ap = argparse.ArgumentParser()
-ap.add_argument("dirs", nargs="+", type=Path, help="output folders of ptirl reproduce")
-args = ap.parse_args()
 
-reports = sorted(
-    (json.loads((d / "report.json").read_text()) for d in args.dirs),
-    key=lambda r: r["settings"]["seed"],
-)
-protocols = list(reports[0]["claims_by_protocol"])
+def parser() -> argparse.ArgumentParser:
+    """The options of the command line quoted in the docstring."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("dirs", nargs="+", type=Path, help="output folders of ptirl reproduce")
+    return ap
 
 
-def nominal(r, protocol, method):
-    for row in r["runs"]:
-        if (row["protocol"], row["method"], row["deadline"], row["ic"]) == (
-            protocol,
-            method,
-            2.2,
-            "nominal",
-        ):
-            return row
-    return None
+def main(argv: list[str] | None = None) -> int:
+    """Run the study with the options ``argv`` (default: ``sys.argv[1:]``); 0 when done."""
+    args = parser().parse_args(argv)
 
-
-def shown(row):
-    if row is None:
-        return "—"
-    if row["status"] != "ok":
-        m = re.search(r"at t = ([0-9.]+)", row["reason"] or "")
-        return f"left Ω at {float(m.group(1)):.2f} s" if m else row["status"]
-    return f"{row['state_norm_at_deadline']:.3g}"
-
-
-print("| seed | " + " | ".join(f"`{p}`" for p in protocols) + " |")
-print("|---|" + "---|" * len(protocols))
-for r in reports:
-    cells = []
-    for p in protocols:
-        claims = r["claims_by_protocol"][p]
-        ids = ", ".join(str(c["id"]) for c in claims if c["pass"])
-        cells.append(f"{ids} (of {len(claims)})")
-    print(f"| {r['settings']['seed']} | " + " | ".join(cells) + " |")
-print()
-print(
-    "| seed | "
-    + " | ".join(f"PT-IRL `{p}`" for p in protocols)
-    + " | fixed-time IRL / ADP-IRL (`deadline-search`) | claim 7's ratios |"
-)
-print("|---|" + "---|" * (len(protocols) + 2))
-for r in reports:
-    cells = [shown(nominal(r, p, "pt-irl")) for p in protocols]
-    base = [nominal(r, "deadline-search", m) for m in ("fixed-time-irl", "adp-irl")]
-    pt = nominal(r, "deadline-search", "pt-irl")
-    ratios = "—"
-    if pt is not None and pt["status"] == "ok" and all(b and b["status"] == "ok" for b in base):
-        rs = [b["state_norm_at_deadline"] / pt["state_norm_at_deadline"] for b in base]
-        ratios = ", ".join(f"{x:.2f}" for x in rs)
-        if min(rs) >= 5.0:
-            ratios = f"**{ratios}**"
-    print(
-        f"| {r['settings']['seed']} | "
-        + " | ".join(cells)
-        + f" | {' / '.join(shown(b) for b in base)} | {ratios} |"
+    reports = sorted(
+        (json.loads((d / "report.json").read_text()) for d in args.dirs),
+        key=lambda r: r["settings"]["seed"],
     )
-print()
-for p in protocols:
-    counts = {}
+    protocols = list(reports[0]["claims_by_protocol"])
+
+    def nominal(r, protocol, method):
+        for row in r["runs"]:
+            if (row["protocol"], row["method"], row["deadline"], row["ic"]) == (
+                protocol,
+                method,
+                2.2,
+                "nominal",
+            ):
+                return row
+        return None
+
+    def shown(row):
+        if row is None:
+            return "—"
+        if row["status"] != "ok":
+            m = re.search(r"at t = ([0-9.]+)", row["reason"] or "")
+            return f"left Ω at {float(m.group(1)):.2f} s" if m else row["status"]
+        return f"{row['state_norm_at_deadline']:.3g}"
+
+    print("| seed | " + " | ".join(f"`{p}`" for p in protocols) + " |")
+    print("|---|" + "---|" * len(protocols))
     for r in reports:
-        for c in r["claims_by_protocol"][p]:
-            counts.setdefault(c["id"], 0)
-            counts[c["id"]] += bool(c["pass"])
-    together = sum(
-        all(c["pass"] for c in r["claims_by_protocol"][p] if c["id"] in (3, 4, 5, 7))
-        for r in reports
-    )
+        cells = []
+        for p in protocols:
+            claims = r["claims_by_protocol"][p]
+            ids = ", ".join(str(c["id"]) for c in claims if c["pass"])
+            cells.append(f"{ids} (of {len(claims)})")
+        print(f"| {r['settings']['seed']} | " + " | ".join(cells) + " |")
+    print()
     print(
-        f"{p}: "
-        + ", ".join(f"claim {k} at {v}" for k, v in sorted(counts.items()))
-        + f" of {len(reports)} seeds; claims 3, 4, 5 and 7 together at {together}"
+        "| seed | "
+        + " | ".join(f"PT-IRL `{p}`" for p in protocols)
+        + " | fixed-time IRL / ADP-IRL (`deadline-search`) | claim 7's ratios |"
     )
+    print("|---|" + "---|" * (len(protocols) + 2))
+    for r in reports:
+        cells = [shown(nominal(r, p, "pt-irl")) for p in protocols]
+        base = [nominal(r, "deadline-search", m) for m in ("fixed-time-irl", "adp-irl")]
+        pt = nominal(r, "deadline-search", "pt-irl")
+        ratios = "—"
+        if pt is not None and pt["status"] == "ok" and all(b and b["status"] == "ok" for b in base):
+            rs = [b["state_norm_at_deadline"] / pt["state_norm_at_deadline"] for b in base]
+            ratios = ", ".join(f"{x:.2f}" for x in rs)
+            if min(rs) >= 5.0:
+                ratios = f"**{ratios}**"
+        print(
+            f"| {r['settings']['seed']} | "
+            + " | ".join(cells)
+            + f" | {' / '.join(shown(b) for b in base)} | {ratios} |"
+        )
+    print()
+    for p in protocols:
+        counts = {}
+        for r in reports:
+            for c in r["claims_by_protocol"][p]:
+                counts.setdefault(c["id"], 0)
+                counts[c["id"]] += bool(c["pass"])
+        together = sum(
+            all(c["pass"] for c in r["claims_by_protocol"][p] if c["id"] in (3, 4, 5, 7))
+            for r in reports
+        )
+        print(
+            f"{p}: "
+            + ", ".join(f"claim {k} at {v}" for k, v in sorted(counts.items()))
+            + f" of {len(reports)} seeds; claims 3, 4, 5 and 7 together at {together}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
