@@ -88,11 +88,7 @@ ALLOWLIST: frozenset[tuple[str, str]] = frozenset(
         ("benchmarks/bench_sweep.py", "ptirl.experiments.batch._controller"),
         ("benchmarks/bench_sweep.py", "ptirl.experiments.batch._loss_terms_fast"),
         ("benchmarks/bench_sweep.py", "ptirl.experiments.sweep._draw"),
-        ("tests/test_initial_weights.py", "ptirl.experiments.runner._build"),
         ("tests/test_sweep.py", "ptirl.cli._sweep"),
-        ("tests/test_sweep.py", "ptirl.experiments.runner._check_trajectory"),
-        ("tests/test_sweep.py", "ptirl.experiments.runner._design"),
-        ("tests/test_warm_start_reuse.py", "ptirl.experiments.runner._build"),
         # The one closed loop and the one prox solver (simulate, protocol, critic).
         ("benchmarks/bench_sweep.py", "ptirl.learner.critic._loss_terms"),
         ("tests/test_initial_weights.py", "ptirl.experiments.protocol._zero"),
@@ -102,15 +98,8 @@ ALLOWLIST: frozenset[tuple[str, str]] = frozenset(
         ("tests/test_learner_window_replay.py", "ptirl.learner.replay._hopeless"),
         ("tests/test_learner_window_replay.py", "ptirl.learner.replay._ritz_bounds"),
         ("tests/test_learner_window_replay.py", "ptirl.learner.replay._swap"),
-        # The paper as a study (reproduce).
-        ("benchmarks/bench_figures.py", "ptirl.experiments.reproduce._drawn_apart"),
-        ("benchmarks/bench_figures.py", "ptirl.experiments.reproduce._save_figures"),
-        ("tests/test_reproduce.py", "ptirl.experiments.reproduce._baseline_note"),
-        ("tests/test_reproduce.py", "ptirl.experiments.reproduce._baselines_task"),
-        ("tests/test_reproduce.py", "ptirl.experiments.reproduce._converged"),
-        ("tests/test_reproduce.py", "ptirl.experiments.reproduce._deadline_search_note"),
-        ("tests/test_reproduce.py", "ptirl.experiments.reproduce._variant_scenario"),
         # ``import ptirl._jax`` in tests of other areas: ``import ptirl`` sets float64 now.
+        ("tests/test_closed_loop.py", "ptirl._jax"),
         ("tests/test_gym_env.py", "ptirl._jax"),
         ("tests/test_learner_critic.py", "ptirl._jax"),
         ("tests/test_learning_references.py", "ptirl._jax"),
@@ -118,16 +107,6 @@ ALLOWLIST: frozenset[tuple[str, str]] = frozenset(
         ("tests/test_simulate.py", "ptirl._jax"),
         ("tests/test_sweep.py", "ptirl._jax"),
         ("tests/test_warmstart_koopman.py", "ptirl._jax"),
-        # research/: to become studies with main() on the public API, or to leave.
-        ("research/claim3_sliding.py", "ptirl.experiments.runner._design"),
-        ("research/deadline_search.py", "ptirl.experiments.protocol._zero"),
-        ("research/search_selection.py", "ptirl.experiments.protocol._zero"),
-        ("research/sliding_search.py", "ptirl.experiments.protocol._rk4"),
-        ("research/sliding_search.py", "ptirl.experiments.runner._design"),
-        ("research/warm_start_guard.py", "ptirl.experiments.protocol._zero"),
-        ("research/warm_start_rounds.py", "ptirl.experiments.protocol._zero"),
-        ("research/warm_start_rounds.py", "ptirl.experiments.runner._build"),
-        ("research/warm_start_rounds.py", "ptirl.experiments.runner._controller"),
     }
 )
 
