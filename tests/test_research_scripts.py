@@ -1,13 +1,18 @@
-"""The research scripts behind docs/results.md still import and parse their options.
+"""The research scripts behind docs/results.md: studies with ``main()`` on the public API.
 
-They are not shipped, but docs/results.md tells readers to rerun them, and they reach into
-the experiments layer (``runner``, ``protocol``, ``reproduce``). ``--help`` runs every import
-and the argument parser, then exits before any work, so an API change that breaks a script
-fails here instead of in a reader's hands.
+They are not shipped, but docs/results.md tells readers to rerun them. ``--help`` runs every
+import and the argument parser, then exits before any work, so an API change that breaks a
+script's imports fails here at once; a smoke test per script runs its ``main()`` at a tiny
+size (fewest seeds, starts, iterations) and checks what it prints, so a change that breaks
+a study's run (a moved scenario field, a pipeline function it replaces) fails here too,
+instead of in a reader's hands.
 """
 
+import math
+import re
 import runpy
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -24,6 +29,92 @@ def test_the_research_scripts_are_found():
         "policy_search_seeds.py",
         "sliding_search.py",
     } <= names
+    # every script is a study with a smoke test below
+    assert names == set(SMOKE) | {"seed_tables.py"}
+
+
+def _main(name):
+    """The ``main`` of research/NAME, its file imported without running it."""
+    return runpy.run_path(str(RESEARCH / name), run_name="not_main")["main"]
+
+
+NORM = r"‖x\(2\.2\)‖ = ([0-9.e+-]+)"
+
+
+@dataclass(frozen=True)
+class Smoke:
+    """A study's tiny run: its options, the numbers its output must show (a pattern with one
+    group -> how many finite matches, ``None``: at least one) and lines it must contain."""
+
+    options: list[str]
+    numbers: dict[str, int | None]
+    texts: tuple[str, ...] = ()
+
+
+#: research/NAME -> its smoke run.
+SMOKE = {
+    "claim3_sliding.py": Smoke(
+        ["--pi", "1", "--ws", "1", "--relative", "0.05", "--logfrac", "0.5", "--onpolicy", "0.2"],
+        {r"slope = ([0-9.]+)": 1, r"\|x\(Tp\)\|=([0-9.e+-]+)": 1},
+        ("status=ok", "labels ('s1^1', 's2^1')"),
+    ),
+    "deadline_search.py": Smoke(
+        ["--seeds", "0", "--starts", "1", "--iterations", "1", "--form", "log"],
+        {NORM: 1, r"starts inside r_x at T_p: ([0-9]+)%": 1},
+        ("seed 0 (pt-irl, beta 10, log, quad, 1 starts)",),
+    ),
+    "omega_best.py": Smoke(
+        ["--starts", "2", "--maxiter", "1", "--horizon", "2.2", "--search"],
+        {r"J over Ω = ([0-9.e+-]+)": 3, NORM: 3},
+        ("search: 1 iterations",),
+    ),
+    "policy_class.py": Smoke(
+        ["--maxiter", "1", "--check-horizon", "2.2", "--dt", "0.004"],
+        {NORM: 2},
+        ("L-BFGS-B: 1 iterations",),
+    ),
+    "policy_search_seeds.py": Smoke(
+        ["--seeds", "0", "--starts", "1", "--iterations", "1"],
+        {NORM: 1},
+        ("in 1 iterations",),
+    ),
+    "search_selection.py": Smoke(
+        ["--seeds", "0", "--quadratic", "--starts", "1", "--iterations", "1", "--validation", "2"],
+        {r"share inside r_x at T_p ([0-9.]+)%": 1, NORM: 3},  # the seed's, the selections'
+        ("seeds [0]: largest share -> seed 0",),
+    ),
+    "sliding_search.py": Smoke(
+        ["--seeds", "0", "--starts", "1", "--iterations", "1"],
+        {r"slope c = ([0-9.]+)": 1, NORM: 1},
+        ("status ok", "in 1 iterations"),
+    ),
+    "warm_start_guard.py": Smoke(
+        ["--seeds", "0", "--starts", "2", "--horizon", "1"],
+        {NORM: 1, r"worst ‖x\(H\)‖/‖x0‖ ([0-9.e+-]+)": None},
+        ("  warm start: round ",),
+    ),
+    "warm_start_rounds.py": Smoke(
+        ["--seeds", "0", "--rounds", "1"],
+        {r"([0-9.]+)/[0-9.]+(?:, |$)": 5},  # max‖x‖/‖x(2.2)‖ from the 5 multi-IC starts
+        ("round 1: W = [",),
+    ),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(SMOKE))
+def test_research_study_runs_at_a_tiny_size(name, capsys):
+    smoke = SMOKE[name]
+    assert _main(name)(smoke.options) == 0
+    out = capsys.readouterr().out
+    for pattern, count in smoke.numbers.items():
+        values = [float(v) for v in re.findall(pattern, out, flags=re.MULTILINE)]
+        assert values, f"{pattern!r} not in:\n{out}"
+        assert all(math.isfinite(v) for v in values), (pattern, values)
+        if count is not None:
+            assert len(values) == count, (pattern, values, out)
+    for text in smoke.texts:
+        assert text in out, (text, out)
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)
@@ -90,9 +181,7 @@ def test_seed_tables_reads_the_reports(tmp_path, monkeypatch, capsys):
         (tmp_path / name).mkdir()
         (tmp_path / name / "report.json").write_text(json.dumps(rep), encoding="utf-8")
         dirs.append(str(tmp_path / name))
-    script = RESEARCH / "seed_tables.py"
-    monkeypatch.setattr(sys, "argv", [str(script), *dirs])
-    runpy.run_path(str(script), run_name="__main__")
+    assert _main("seed_tables.py")(dirs) == 0
     out = capsys.readouterr().out
     # sorted by seed, whatever the order of the folders
     assert out.index("| 0 | 1, 4 (of 8) | 3, 4, 5, 7 (of 8) |") < out.index(
