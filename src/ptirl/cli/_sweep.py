@@ -82,32 +82,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
-def parse_method(text: str) -> dict[str, Any]:
-    """``"LAW"`` or ``"LAW:GAIN"`` → a ``MethodSpec`` table (validated by the sweep)."""
-    law, sep, gain = text.partition(":")
-    out: dict[str, Any] = {"law": law.strip()}
-    if sep:
-        try:
-            out["gain"] = float(gain)
-        except ValueError:
-            raise ValueError(
-                f"--method {text!r}: the gain after ':' must be a number, e.g. fixed_time:1000"
-            ) from None
-    return out
-
-
-def method_tables(texts: list[str]) -> list[dict[str, Any]]:
-    """``--method`` values → ``MethodSpec`` tables; a law given more than once (with
-    different gains) is labelled by its text, e.g. ``gradient:100``, so labels differ."""
-    tables = [parse_method(t) for t in texts]
-    laws = [t["law"] for t in tables]
-    for text, table in zip(texts, tables, strict=True):
-        if laws.count(table["law"]) > 1:
-            table["name"] = text.strip()
-    return tables
-
-
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    from ptirl.experiments.sweep import method_tables
+
     quick = args.quick
     out: dict[str, Any] = {
         "n_runs": args.n_runs or (QUICK["n_runs"] if quick else None),
