@@ -48,7 +48,6 @@ __all__ = [
     "SEPARATE_VARIANTS",
     "SETTLE_TOL",
     "VARIANTS",
-    "Progress",
     "Protocol",
     "baseline_scenario",
     "initial_states",

@@ -149,6 +149,8 @@ def _w0_text(initial_weights: Any) -> str:
 def variant_row(
     name: str, sc: Scenario, result: RunResult | None, source: str, reason: str | None = None
 ) -> dict[str, Any]:
+    """One row of the report's variants table: what the variant changes (basis, data, PI
+    rounds, warm start, probing) and what its run measured."""
     lrn, b = sc.learner, sc.basis
     basis = f"polynomial degrees {b.degrees}" if b.family == "polynomial" else f"{b.n_rbf} RBFs"
     if b.norm_powers:
