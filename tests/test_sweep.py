@@ -592,7 +592,8 @@ def test_feasibility_figure_keeps_infeasible_marks_of_each_u_bar_apart() -> None
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "ū = 8: none met up to 6 s" in labels
     # each mark has the colour of its curve
-    colours = [ln.get_color() for ln in ax.get_lines() if ln.get_marker() == "o"]
+    # (each ū has its own marker: the curves are the lines with a marker other than the "x")
+    colours = [ln.get_color() for ln in ax.get_lines() if ln.get_marker() in ("o", "s")]
     assert len(colours) == 2
     assert [m.get_color() for m in marks] == colours
     plt.close(fig)
