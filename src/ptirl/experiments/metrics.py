@@ -67,7 +67,9 @@ def exogenous_assumptions(
     The assumed bounds are ``signals.attack_bound`` / ``signals.disturbance_bound``, or the
     paper signals' own bounds when unset. Each entry has ``status``: ``"violated"`` (the run
     exceeded the bound), ``"unverified"`` (the signal's declared ``bound`` exceeds it, or is
-    unknown, but the run stayed within it) or ``"holds"``.
+    unknown, but the run stayed within it), ``"holds"``, or ``"undeclared"`` for a user's
+    signal whose bound is unset (only a bound the user declares is checked; the paper's
+    3.84 / 0.977 apply to the paper signals alone, 0 to ``"zero"``).
     """
     spec = sc.signals
     out = {}
@@ -82,10 +84,34 @@ def exogenous_assumptions(
         ),
     ):
         source = f"signals.{key}"
-        if assumed is None:
+        kind = getattr(spec, key.removesuffix("_bound"))
+        if assumed is None and kind == "paper":
             assumed, source = paper().bound, "the paper signal's bound"
+        elif assumed is None and kind == "zero":
+            assumed, source = 0.0, "the zero signal"
+        if assumed is None:
+            # A user's signal is checked only against the bound the user declares.
+            out[key] = _undeclared(f"signals.{key}", signal, values)
+            continue
         out[key] = _assumption(f"signals.{key}", float(assumed), source, signal, values)
     return out
+
+
+def _undeclared(key: str, signal: Any, observed: np.ndarray | None) -> dict[str, Any]:
+    """A user's signal with no assumed bound: nothing to check, the peak reported."""
+    declared = float(getattr(signal, "bound", math.inf))
+    peak = None
+    if observed is not None and observed.size:
+        peak = float(np.max(np.linalg.norm(observed, axis=1)))
+    return {
+        "key": key,
+        "assumed": None,
+        "assumed_from": None,
+        "declared": declared if math.isfinite(declared) else None,
+        "observed_max": peak,
+        "status": "undeclared",
+        "message": f"no bound assumed ({key} unset for a user's signal); nothing checked",
+    }
 
 
 def check_trajectory(traj: Trajectory, radius: float) -> tuple[str, str | None, Trajectory]:

@@ -41,6 +41,9 @@ PAPER_X0 = (1.470, -1.155, 0.420, -0.315)
 MAX_STEPS = 10_000_000
 #: Largest replay stack / data bank a scenario may ask for.
 MAX_WINDOWS = 100_000
+#: Largest running cost ``λ_max(Q_x)·r_Ω²`` over Ω: the replay stack squares integral
+#: costs, so a cost far below sqrt(1.8e308) keeps them finite.
+MAX_RUNNING_COST = 1e100
 
 # strict: a TOML value of the wrong type (a string or a boolean for a number) is an error,
 # not a silent conversion; integers are still accepted for floats.
@@ -137,13 +140,15 @@ class SignalsSpec(BaseModel):
     attack_bound: Annotated[float, Field(ge=0)] | None = Field(
         None,
         description="ā: the bound sup ‖a(t)‖ the design assumes (Assumption "
-        "ass:bounded_exogenous) [N·m], >= 0; unset: the paper attack's own bound (3.84 N·m). A run "
+        "ass:bounded_exogenous) [N·m], >= 0; unset: the paper attack's own bound (3.84 N·m) for "
+        'attack = "paper", 0 for "zero", none (nothing checked) for a user\'s function. A run '
         "whose attack exceeds it proceeds, and summary.json flags the violated assumption",
     )
     disturbance_bound: Annotated[float, Field(ge=0)] | None = Field(
         None,
         description="d̄: the bound sup ‖d(t)‖ the design assumes [N·m], >= 0; unset: the paper "
-        "disturbance's own bound (0.977 N·m)",
+        'disturbance\'s own bound (0.977 N·m) for disturbance = "paper", 0 for "zero", none '
+        "(nothing checked) for a user's function",
     )
 
 
@@ -154,7 +159,9 @@ class GameSpec(BaseModel):
     Qx: SPDWeight = Field(
         [7.0, 6.0, 1.5, 1.2],
         description="state weight Q_x: n positive numbers (a diagonal) or an n×n symmetric "
-        "positive-definite matrix",
+        "positive-definite matrix, with λ_max(Q_x)·simulation.omega_radius² (the largest "
+        "running cost xᵀQ_x x over Ω) at most 1e100, so that the squared integral costs of the "
+        "replay stack stay finite in float64",
     )
     R: list[PosFloat] = Field(
         [0.06, 0.06], description="input weight R = diag(r) (eq:input_matrices): m numbers > 0"
@@ -434,7 +441,9 @@ class SimulationSpec(BaseModel):
         1e-3, description="plant and controller step [s], in [1e-6, 0.05]"
     )
     omega_radius: PosFloat = Field(
-        4.0, description="operating domain Ω = {‖x‖ <= radius}; leaving it stops the run"
+        4.0,
+        description="operating domain Ω = {‖x‖ <= radius}; leaving it stops the run; x0 must "
+        "lie in it",
     )
     r_x: PosFloat = Field(0.04, description="terminal radius r_x for entry_time [state units]")
 
@@ -471,6 +480,18 @@ class Scenario(BaseModel):
         lrn, sim, p = self.learner, self.simulation, self.design
         if lrn.law != "predefined_time" and lrn.gain is None:
             problems.append(f"learner.gain is required for law = {lrn.law!r} (a number > 0)")
+        size = math.hypot(*sim.x0)  # no overflow for entries near 1.8e308
+        if not size <= sim.omega_radius:
+            problems.append(
+                f"simulation.x0 has ‖x0‖ = {size:.4g}, outside Ω: allowed ‖x0‖ <= "
+                f"simulation.omega_radius = {sim.omega_radius:g}"
+            )
+        cost = _largest_eigenvalue(self.game.Qx) * sim.omega_radius**2
+        if not cost <= MAX_RUNNING_COST:
+            problems.append(
+                f"game.Qx: the running cost over Ω reaches λ_max(Qx)·omega_radius² = {cost:.3g}; "
+                f"allowed: at most {MAX_RUNNING_COST:.0e} (its square must stay finite in float64)"
+            )
         steps = sim.horizon / sim.dt
         if steps > MAX_STEPS:
             problems.append(
@@ -509,6 +530,14 @@ class Scenario(BaseModel):
                 "scenario_constraint", "{message}", {"message": "; ".join(problems)}
             )
         return self
+
+
+def _largest_eigenvalue(weight: list[float] | Matrix) -> float:
+    """``λ_max`` of a diagonal (a list of numbers) or a symmetric matrix (inf if it overflows)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        m = np.asarray(weight, dtype=np.float64)
+        lam = float(np.max(m)) if m.ndim == 1 else float(np.linalg.eigvalsh(m).max())
+    return lam if math.isfinite(lam) else math.inf
 
 
 def _whole_steps(span_key: str, span: float, step_key: str, step: float) -> list[str]:
@@ -659,7 +688,18 @@ def load_scenario(source: str | Path) -> Scenario:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ValueError(f"cannot read scenario file {name}: {exc}") from None
+    check_not_empty(data, name)
     return validate_scenario(data, source=name)
+
+
+def check_not_empty(data: Mapping[str, Any], source: str) -> None:
+    """Refuse a scenario file that sets nothing (empty, or only comments): it would run the
+    whole default scenario without the user having asked for any of it."""
+    if not data:
+        raise ValueError(
+            f"scenario file {source} sets no scenario key or table; write the tables to change, "
+            f"e.g. start from 'ptirl scenario show paper-tp2.2'"
+        )
 
 
 def validate_scenario(data: Any, *, source: str = "scenario") -> Scenario:

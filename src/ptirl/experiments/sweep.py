@@ -389,7 +389,12 @@ def load_sweep(source: str, overrides: dict[str, Any] | None = None) -> SweepSpe
 
     from pydantic import ValidationError
 
-    from ptirl.experiments.scenario import BUILTIN, format_validation_error, load_scenario
+    from ptirl.experiments.scenario import (
+        BUILTIN,
+        check_not_empty,
+        format_validation_error,
+        load_scenario,
+    )
 
     overrides = dict(overrides or {})
     table: dict[str, Any] = {}
@@ -401,6 +406,7 @@ def load_sweep(source: str, overrides: dict[str, Any] | None = None) -> SweepSpe
         except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
             raise ValueError(f"cannot read scenario file {source}: {exc}") from None
         table = data.pop("sweep", {})
+        check_not_empty(data, source)
         if not table:
             scenario = load_scenario(source)
         else:

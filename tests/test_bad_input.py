@@ -1,0 +1,125 @@
+"""Issue 23's bad inputs: each refused before any work, in one line naming the key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ptirl.cli import main
+from ptirl.experiments.metrics import exogenous_assumptions
+from ptirl.experiments.scenario import BUILTIN, load_scenario, updated
+
+
+def _cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _file(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n", "\n\n"])
+def test_an_empty_scenario_file_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str
+) -> None:
+    path = _file(tmp_path, text)
+    out_dir = str(tmp_path / "o")
+    for argv in (
+        ["scenario", "check", str(path)],
+        ["run", str(path), "--out", out_dir],
+        ["sweep", str(path), "--out", out_dir],
+    ):
+        code, _, err = _cli(capsys, *argv)
+        assert code == 2, argv
+        assert "sets no scenario key or table" in err
+        assert len(err.splitlines()) == 1
+        assert not (tmp_path / "o").exists()
+
+
+def test_a_sweep_file_with_only_its_sweep_table_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _file(tmp_path, "[sweep]\nn_runs = 4\n")
+    code, _, err = _cli(capsys, "sweep", str(path), "--out", str(tmp_path / "o"))
+    assert code == 2
+    assert "sets no scenario key or table" in err
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        ("[simulation]\nx0 = [5.0, 0.0, 0.0, 0.0]\n", "simulation.x0"),
+        ("[simulation]\nx0 = [1e308, 0.0]\n", "simulation.x0"),
+        ("[simulation]\nx0 = [1e308, 1e308, 1e308, 1e308]\n", "simulation.x0"),
+        ("[simulation]\nomega_radius = 1.0\n", "simulation.x0"),
+        ("[game]\nQx = [1e308, 1e308, 1.0, 1.0]\n", "game.Qx"),
+        ("[game]\nQx = [1e99, 1.0, 1.0, 1.0]\n", "game.Qx"),
+    ],
+)
+def test_x0_outside_omega_and_a_huge_qx_are_refused_at_validation(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, key: str
+) -> None:
+    path = _file(tmp_path, text)
+    with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+        load_scenario(path)
+    code, _, err = _cli(capsys, "scenario", "check", str(path))
+    assert code == 2
+    assert key in err
+    assert len(err.splitlines()) == 1
+
+
+def test_x0_on_the_boundary_of_omega_and_the_paper_qx_are_accepted() -> None:
+    sc = updated(BUILTIN["paper-tp2.2"], {"simulation": {"x0": [4.0, 0.0, 0.0, 0.0]}})
+    assert sc.simulation.x0[0] == 4.0
+    updated(BUILTIN["paper-tp2.2"], {"game": {"Qx": [1e98, 1.0, 1.0, 1.0]}})
+
+
+class _UserAttack:
+    """A user attack with a declared bound above the paper's 3.84 N·m."""
+
+    bound = 5.0
+
+
+@pytest.mark.parametrize("declared", [None, 4.5])
+def test_a_user_attack_is_checked_only_against_the_declared_bound(
+    declared: float | None,
+) -> None:
+    sc = updated(
+        BUILTIN["paper-tp2.2"],
+        {"signals": {"attack": "mymod:attack", "attack_bound": declared}},
+    )
+    observed = np.array([[4.0, 0.0], [0.0, 1.0]])  # above 3.84, below 4.5
+    check = exogenous_assumptions(sc, _UserAttack(), None, None)["attack_bound"]
+    run = exogenous_assumptions(sc, _UserAttack(), None, None)
+    if declared is None:
+        assert check["status"] == "undeclared"
+        assert check["assumed"] is None
+    else:
+        assert check["assumed"] == declared
+
+    class _Traj:
+        a = observed
+        d = np.zeros((2, 2))
+
+    after = exogenous_assumptions(sc, _UserAttack(), None, _Traj())  # type: ignore[arg-type]
+    assert after["attack_bound"]["status"] != "violated"
+    assert after["attack_bound"]["observed_max"] == pytest.approx(4.0)
+    assert run["disturbance_bound"]["assumed"] == pytest.approx(0.977, abs=1e-3)
+
+
+def test_the_paper_attack_keeps_the_paper_bound() -> None:
+    sc = BUILTIN["paper-tp2.2"]
+
+    class _Traj:
+        a = np.array([[3.9, 0.0]])
+        d = np.zeros((1, 2))
+
+    checks = exogenous_assumptions(sc, object(), object(), _Traj())  # type: ignore[arg-type]
+    assert checks["attack_bound"]["status"] == "violated"
+    assert checks["attack_bound"]["assumed"] == pytest.approx(3.84, abs=1e-2)
