@@ -123,3 +123,38 @@ def test_the_paper_attack_keeps_the_paper_bound() -> None:
     checks = exogenous_assumptions(sc, object(), object(), _Traj())  # type: ignore[arg-type]
     assert checks["attack_bound"]["status"] == "violated"
     assert checks["attack_bound"]["assumed"] == pytest.approx(3.84, abs=1e-2)
+
+
+def test_n_basis_is_the_size_of_the_scenario_basis(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the paper's quadratic basis on 4 states has 10 monomials, the N the run uses
+    assert BUILTIN["paper-tp2.2"].design.n_basis == 10
+    code, out, _ = _cli(capsys, "scenario", "show", "paper-tp2.2")
+    assert code == 0
+    assert "\nn_basis = 10\n" in out
+    # a 3-function basis (quadratic on 2 states) with a stack of 10 is accepted
+    path = _file(
+        tmp_path,
+        '[plant]\nmodel = "linear"\nparams = {A = [[0.0, 1.0], [-1.0, -1.0]], B = [[0.0], [1.0]],'
+        " E = [[0.0], [1.0]]}\n[game]\nQx = [1.0, 1.0]\nR = [1.0]\nT = [1.0]\nS = [1.0]\n"
+        "u_bar = [5.0]\n[design]\nstack_size = 10\n[simulation]\nx0 = [0.5, 0.0]\n"
+        '[signals]\nattack = "zero"\ndisturbance = "zero"\n',
+    )
+    sc = load_scenario(path)
+    assert sc.design.n_basis == 3
+    code, out, err = _cli(capsys, "scenario", "check", str(path))
+    assert (code, err) == (0, "")
+    assert updated(sc, {"basis": {"degrees": [2, 4]}}).design.n_basis == 3 + 5
+
+
+def test_a_given_n_basis_must_be_the_basis_size(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _file(tmp_path, "[design]\nn_basis = 20\n")
+    code, _, err = _cli(capsys, "scenario", "check", str(path))
+    assert code == 2
+    assert "design.n_basis = 20" in err and "N = 10" in err
+    assert (
+        load_scenario(_file(tmp_path, "[design]\nn_basis = 10\n", "ok.toml")).design.n_basis == 10
+    )

@@ -150,7 +150,8 @@ class DesignParameters(BaseModel):
     n_basis: int = Field(
         default=20,
         ge=1,
-        description="N = L: number of critic basis functions; integer >= 1 (eq:value_approx)",
+        description="N = L: number of critic basis functions; integer >= 1 (eq:value_approx); "
+        "in a scenario, derived from [basis] (a value given must equal it)",
     )
 
     @field_validator("*", mode="before")

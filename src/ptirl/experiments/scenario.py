@@ -474,6 +474,23 @@ class Scenario(BaseModel):
     learner: LearnerSpec = Field(default_factory=LearnerSpec)
     simulation: SimulationSpec = Field(default_factory=SimulationSpec)
 
+    @model_validator(mode="before")
+    @classmethod
+    def _derive_n_basis(cls, data: Any) -> Any:
+        """``design.n_basis`` is the size of the critic basis of ``[basis]`` on
+        ``len(simulation.x0)`` states, so the design and ``stack_size >= N`` see the real N."""
+        if not isinstance(data, Mapping):
+            return data
+        n = basis_size_of(data.get("basis"), _get(data.get("simulation"), "x0"))
+        if n is None:
+            return data
+        design = data.get("design", {})
+        if isinstance(design, BaseModel):
+            design = design.model_dump()
+        if not isinstance(design, Mapping):
+            return data
+        return {**data, "design": {**design, "n_basis": n}}
+
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
         problems = []
@@ -530,6 +547,30 @@ class Scenario(BaseModel):
                 "scenario_constraint", "{message}", {"message": "; ".join(problems)}
             )
         return self
+
+
+def _get(table: Any, key: str) -> Any:
+    if isinstance(table, BaseModel):
+        return getattr(table, key, None)
+    return table.get(key) if isinstance(table, Mapping) else None
+
+
+def basis_size_of(basis: Any, x0: Any = None) -> int | None:
+    """N, the number of functions of the critic basis ``basis`` (a ``[basis]`` table or a
+    :class:`BasisSpec`; default: the default basis) on ``len(x0)`` states (default: the
+    paper's 4); ``None`` when the table is not valid (its own errors are reported)."""
+    try:
+        spec = basis if isinstance(basis, BasisSpec) else BasisSpec.model_validate(basis or {})
+    except ValidationError:
+        return None
+    n_state = len(PAPER_X0) if x0 is None else len(x0) if isinstance(x0, list | tuple) else None
+    if not n_state:
+        return None
+    if spec.family == "polynomial":
+        size = sum(math.comb(n_state + d - 1, d) for d in set(spec.degrees))
+    else:
+        size = spec.n_rbf
+    return size + len(spec.norm_powers)
 
 
 def _largest_eigenvalue(weight: list[float] | Matrix) -> float:
@@ -708,9 +749,17 @@ def validate_scenario(data: Any, *, source: str = "scenario") -> Scenario:
     Raises ``ValueError`` naming ``source`` with every problem in one line.
     """
     try:
-        return Scenario.model_validate(data)
+        sc = Scenario.model_validate(data)
     except ValidationError as exc:
         raise ValueError(f"invalid scenario {source}: {format_validation_error(exc)}") from None
+    given = _get(data.get("design") if isinstance(data, Mapping) else None, "n_basis")
+    if given is not None and given != sc.design.n_basis:
+        raise ValueError(
+            f"invalid scenario {source}: design.n_basis = {_shown(given)}: the basis of [basis] "
+            f"has N = {sc.design.n_basis} functions; omit design.n_basis (a scenario derives "
+            f"it from [basis]) or give {sc.design.n_basis}"
+        )
+    return sc
 
 
 def _toml_value(value: Any) -> str:

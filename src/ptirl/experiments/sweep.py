@@ -394,6 +394,7 @@ def load_sweep(source: str, overrides: dict[str, Any] | None = None) -> SweepSpe
         check_not_empty,
         format_validation_error,
         load_scenario,
+        validate_scenario,
     )
 
     overrides = dict(overrides or {})
@@ -407,15 +408,7 @@ def load_sweep(source: str, overrides: dict[str, Any] | None = None) -> SweepSpe
             raise ValueError(f"cannot read scenario file {source}: {exc}") from None
         table = data.pop("sweep", {})
         check_not_empty(data, source)
-        if not table:
-            scenario = load_scenario(source)
-        else:
-            try:
-                scenario = Scenario.model_validate(data)
-            except ValidationError as exc:
-                raise ValueError(
-                    f"invalid scenario {source}: {format_validation_error(exc)}"
-                ) from None
+        scenario = validate_scenario(data, source=source)
     search = "min_deadline" in overrides or "min_deadline" in table
     md = {**table.get("min_deadline", {}), **overrides.pop("min_deadline", {})}
     merged = {**table, **{k: v for k, v in overrides.items() if v is not None}}
