@@ -154,7 +154,70 @@ def test_a_given_n_basis_must_be_the_basis_size(
     path = _file(tmp_path, "[design]\nn_basis = 20\n")
     code, _, err = _cli(capsys, "scenario", "check", str(path))
     assert code == 2
-    assert "design.n_basis = 20" in err and "N = 10" in err
+    assert "design.n_basis = 20" in err
+    assert "N = 10" in err
     assert (
         load_scenario(_file(tmp_path, "[design]\nn_basis = 10\n", "ok.toml")).design.n_basis == 10
     )
+
+
+class _HeavyWork(Exception):
+    """Raised where a command would start collecting data or simulating."""
+
+
+@pytest.fixture
+def no_heavy_work(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``ptirl run`` / ``ptirl sweep`` stop where the heavy work would start."""
+    import ptirl.experiments.runner as runner
+    import ptirl.experiments.sweep as sweep
+
+    def stop(*args: object, **kwargs: object) -> None:
+        raise _HeavyWork
+
+    monkeypatch.setattr(runner, "run_scenario", stop)
+    monkeypatch.setattr(sweep, "run_sweep", stop)
+
+
+def test_default_sweep_radii_are_scaled_to_omega(tmp_path: Path) -> None:
+    from ptirl.experiments.sweep import PAPER_RADII, load_sweep
+
+    assert load_sweep("paper-tp2.2").initial_states.radii == list(PAPER_RADII)
+    path = _file(tmp_path, "[simulation]\nomega_radius = 2.0\nx0 = [1.0, 0.0, 0.0, 0.0]\n")
+    radii = load_sweep(str(path)).initial_states.radii
+    assert radii == pytest.approx([r / 2 for r in PAPER_RADII])
+
+
+@pytest.mark.parametrize(
+    ("flags", "needle"),
+    [
+        (["--n-runs", "0"], "n_runs = 0"),
+        (["--n-runs", "-3"], "n_runs = -3"),
+        (["--deadlines", "0.1"], "deadline 0.1 s (--deadlines): deadline = 0.1: must exceed"),
+        (["--deadlines", "2.2", "0.2"], "--deadlines"),
+        (["--radii", "5"], "--radii"),
+        (["--workers", "0"], "--workers"),
+    ],
+)
+def test_bad_sweep_flags_are_refused_before_any_work(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    no_heavy_work: None,
+    flags: list[str],
+    needle: str,
+) -> None:
+    out = tmp_path / "o"
+    code, _, err = _cli(capsys, "sweep", "paper-tp2.2", "--out", str(out), *flags)
+    assert code == 2
+    assert needle in err
+    assert len(err.splitlines()) == 1
+    assert "pydantic" not in err
+    assert not out.exists()
+
+
+def test_a_sweep_on_a_small_omega_runs_with_the_defaults(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], no_heavy_work: None
+) -> None:
+    path = _file(tmp_path, "[simulation]\nomega_radius = 2.0\nx0 = [1.0, 0.0, 0.0, 0.0]\n")
+    for flags in ([], ["--quick"]):
+        with pytest.raises(_HeavyWork):
+            main(["sweep", str(path), "--out", str(tmp_path / "o"), *flags])

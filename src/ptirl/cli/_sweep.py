@@ -11,7 +11,9 @@ from pathlib import Path
 from typing import Any
 
 #: ``--quick``: a small study that shows the whole pipeline in a few minutes.
-QUICK = {"n_runs": 16, "runs_per_radius": 8, "radii": [0.55, 1.48, 2.40], "max_steps": 4}
+QUICK = {"n_runs": 16, "runs_per_radius": 8, "max_steps": 4}
+#: ``--quick``'s radii on the paper's Ω (radius 4); scaled to the scenario's Ω.
+QUICK_RADII = [0.55, 1.48, 2.40]
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -107,10 +109,12 @@ def method_tables(texts: list[str]) -> list[dict[str, Any]]:
     return tables
 
 
-def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+def _overrides(args: argparse.Namespace, omega_radius: float = 4.0) -> dict[str, Any]:
+    """The sweep fields the flags set; ``--quick``'s radii scaled to Ω (``omega_radius``)
+    like the default radii (the paper's Ω has radius 4)."""
     quick = args.quick
     out: dict[str, Any] = {
-        "n_runs": args.n_runs or (QUICK["n_runs"] if quick else None),
+        "n_runs": args.n_runs if args.n_runs is not None else QUICK["n_runs"] if quick else None,
         "deadlines": args.deadlines,
         "chunk_size": args.chunk_size,
         "seed": args.seed,
@@ -118,7 +122,9 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         "keep_trajectories": True if args.trajectories else None,
         "methods": method_tables(args.methods) if args.methods else None,
     }
-    radii = args.radii or (QUICK["radii"] if quick else None)
+    scale = omega_radius / 4.0
+    quick_radii = [r * scale for r in QUICK_RADII] if scale != 1.0 else QUICK_RADII
+    radii = args.radii or (quick_radii if quick else None)
     if radii:
         out["initial_states"] = {"sampling": "shells", "radii": radii}
     md: dict[str, Any] = {}
@@ -188,6 +194,7 @@ def _print_tables(result: Any) -> None:
 def _run_sweep(args: argparse.Namespace) -> int:
     from ptirl.cli._progress import TextProgress
     from ptirl.experiments.batch import DaskExecutor, LocalExecutor
+    from ptirl.experiments.build import check_scenario
     from ptirl.experiments.sweep import load_sweep, run_sweep
     from ptirl.results import (
         ManifestStart,
@@ -197,9 +204,19 @@ def _run_sweep(args: argparse.Namespace) -> int:
         write_results,
     )
 
-    spec = load_sweep(args.scenario, _overrides(args))
+    if args.workers < 1:
+        raise ValueError(f"--workers {args.workers}; allowed: an integer >= 1")
+    overrides = _overrides(args)
+    if args.quick and not args.radii:  # --quick's radii scaled to the scenario's Ω
+        first = load_sweep(args.scenario, {**overrides, "initial_states": None})
+        overrides = _overrides(args, first.scenario.simulation.omega_radius)
+    spec = load_sweep(args.scenario, overrides)
     out = Path(args.out) if args.out else Path("runs") / f"{spec.scenario.name}-sweep"
     check_writable(out, force=args.force)
+    try:  # every problem of the scenario before any data
+        check_scenario(spec.scenario)
+    except ValueError as exc:
+        raise ValueError(f"invalid scenario {args.scenario}: {exc}") from None
     manifest = ManifestStart("sweep", {"sweep": spec.model_dump(mode="json")}, seed=spec.seed)
     executor = DaskExecutor(args.scheduler) if args.scheduler else LocalExecutor(args.workers)
     progress = TextProgress()

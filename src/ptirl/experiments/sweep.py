@@ -138,6 +138,9 @@ MAX_TRAJECTORY_RUNS = 64
 
 #: The paper's multi-IC levels ``‖x0‖`` (``sec:simulation``).
 PAPER_RADII = (0.55, 1.02, 1.48, 1.94, 2.40)
+#: The paper's Ω radius: the default radii are :data:`PAPER_RADII` scaled by
+#: ``simulation.omega_radius / PAPER_OMEGA_RADIUS``.
+PAPER_OMEGA_RADIUS = 4.0
 
 # --------------------------------------------------------------------------- schema
 
@@ -183,7 +186,9 @@ class InitialStateSpec(BaseModel):
         'uniform in [low, high] ∩ Ω; "list": the given points',
     )
     radii: list[PosFloat] = Field(
-        list(PAPER_RADII), description="shells: radii (the paper's multi-IC levels by default)"
+        list(PAPER_RADII),
+        description="shells: radii (default: the paper's multi-IC levels, scaled by "
+        "simulation.omega_radius / 4 in a sweep)",
     )
     low: list[float] | None = Field(None, description="box: lower corner")
     high: list[float] | None = Field(None, description="box: upper corner")
@@ -278,6 +283,21 @@ class SweepSpec(BaseModel):
     min_deadline: MinDeadlineSpec | None = Field(None, description="minimum-deadline search")
     grid: bool = Field(True, description="run the deadline grid (false: only the search)")
 
+    @model_validator(mode="before")
+    @classmethod
+    def _radii_in_omega(cls, data: Any) -> Any:
+        """Default shells scaled to the scenario's Ω: the paper's radii times
+        ``simulation.omega_radius / 4`` (the paper's Ω), so the paper's sweep is unchanged."""
+        if not isinstance(data, dict):
+            return data
+        sc = data.get("scenario")
+        init = data.get("initial_states", {})
+        if not isinstance(sc, Scenario) or not isinstance(init, dict) or "radii" in init:
+            return data
+        scale = sc.simulation.omega_radius / PAPER_OMEGA_RADIUS
+        radii = list(PAPER_RADII) if scale == 1.0 else [r * scale for r in PAPER_RADII]
+        return {**data, "initial_states": {**init, "radii": radii}}
+
     @model_validator(mode="after")
     def _consistent(self) -> SweepSpec:
         sc = self.scenario
@@ -285,9 +305,22 @@ class SweepSpec(BaseModel):
         if problem is not None:
             raise ValueError(problem)
         horizon = self.horizon_s
+        omega = sc.simulation.omega_radius
+        for key, radii in (
+            ("initial_states.radii (--radii)", self.initial_states.radii),
+            ("min_deadline.radii", self.min_deadline.radii if self.min_deadline else None),
+        ):
+            if self.initial_states.sampling == "shells" and radii and max(radii) > omega:
+                raise ValueError(
+                    f"{key} = {[float(r) for r in radii]} exceed Ω's radius simulation."
+                    f"omega_radius = {omega:g}; allowed: radii in (0, {omega:g}]"
+                )
         for t in self.deadline_list:
             if t > horizon + 1e-12:
-                raise ValueError(f"deadline {t:g} s is beyond the horizon {horizon:g} s")
+                raise ValueError(
+                    f"deadline {t:g} s (--deadlines) is beyond the horizon {horizon:g} s"
+                )
+            _check_deadline(sc, t)
         for m in self.method_list:
             if m.law != "predefined_time" and m.gain is None and sc.learner.gain is None:
                 raise ValueError(f"method {m.label!r}: law {m.law!r} needs a gain")
@@ -328,6 +361,26 @@ class SweepSpec(BaseModel):
         """The methods (the scenario's law and gain when none are given)."""
         lrn = self.scenario.learner
         return list(self.methods) or [MethodSpec(law=lrn.law, gain=lrn.gain)]
+
+
+def _check_deadline(sc: Scenario, deadline: float) -> None:
+    """The scenario's design at ``deadline`` is feasible (before any data is collected)."""
+    from pydantic import ValidationError
+
+    from ptirl.design import DesignParameters
+    from ptirl.design.parameters import format_validation_error
+    from ptirl.experiments.build import design_for
+
+    try:
+        params = DesignParameters.model_validate({**sc.design.model_dump(), "deadline": deadline})
+    except ValidationError as exc:
+        raise ValueError(
+            f"deadline {deadline:g} s (--deadlines): {format_validation_error(exc)}"
+        ) from None
+    try:
+        design_for(params)
+    except ValueError as exc:
+        raise ValueError(f"deadline {deadline:g} s (--deadlines): {exc}") from None
 
 
 # --------------------------------------------------------------------------- progress
