@@ -107,7 +107,7 @@ def test_a_user_attack_is_checked_only_against_the_declared_bound(
         a = observed
         d = np.zeros((2, 2))
 
-    after = exogenous_assumptions(sc, _UserAttack(), None, _Traj())  # type: ignore[arg-type]
+    after = exogenous_assumptions(sc, _UserAttack(), None, _Traj())
     assert after["attack_bound"]["status"] != "violated"
     assert after["attack_bound"]["observed_max"] == pytest.approx(4.0)
     assert run["disturbance_bound"]["assumed"] == pytest.approx(0.977, abs=1e-3)
@@ -120,7 +120,7 @@ def test_the_paper_attack_keeps_the_paper_bound() -> None:
         a = np.array([[3.9, 0.0]])
         d = np.zeros((1, 2))
 
-    checks = exogenous_assumptions(sc, object(), object(), _Traj())  # type: ignore[arg-type]
+    checks = exogenous_assumptions(sc, object(), object(), _Traj())
     assert checks["attack_bound"]["status"] == "violated"
     assert checks["attack_bound"]["assumed"] == pytest.approx(3.84, abs=1e-2)
 
