@@ -221,3 +221,16 @@ def test_a_sweep_on_a_small_omega_runs_with_the_defaults(
     for flags in ([], ["--quick"]):
         with pytest.raises(_HeavyWork):
             main(["sweep", str(path), "--out", str(tmp_path / "o"), *flags])
+
+
+def test_the_probe_is_stated_in_input_units() -> None:
+    from ptirl.experiments.build import probe, probe_pre_activation
+
+    paper = BUILTIN["paper-tp2.2"]
+    assert paper.learner.probe_amplitude == 4.0  # N·m
+    assert probe_pre_activation(paper) == 0.5  # exactly the pre-activation of before
+    strong = updated(paper, {"game": {"u_bar": [100.0, 100.0]}})
+    sine = probe(strong, 2)
+    assert sine is not None
+    assert sine.amplitude == pytest.approx(0.04)  # the same ±4 N·m of input, not ±50
+    assert probe(updated(paper, {"learner": {"probe_amplitude": 0.0}}), 2) is None

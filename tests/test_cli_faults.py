@@ -197,7 +197,7 @@ def test_ctrl_c_raises_a_keyboard_interrupt_for_library_callers(
 def test_online_stack_that_never_becomes_informative(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    text = ONLINE.replace("probe_amplitude = 0.003", "probe_amplitude = 0.0")
+    text = ONLINE.replace("probe_amplitude = 3.0", "probe_amplitude = 0.0")
     code, out = _run(tmp_path, text)
     line = _last_line(capsys.readouterr().err)
     assert code == 2

@@ -31,7 +31,7 @@ deadline = 1.0
 stack_size = 20
 [learner]
 policy_iterations = 0
-probe_amplitude = 0.003
+probe_amplitude = 3.0
 initial_weights = [0.3, 0.0, 1.5]
 [learner.warm_start]
 kind = "none"
@@ -131,7 +131,7 @@ def test_run_that_fails_part_way_saves_what_it_computed(tmp_path: Path) -> None:
     text = (
         SMALL.replace("initial_weights = [0.3, 0.0, 1.5]", 'initial_weights = "zero"')
         .replace("omega_radius = 10.0", "omega_radius = 0.8")
-        .replace("probe_amplitude = 0.003", "probe_amplitude = 0.0")
+        .replace("probe_amplitude = 3.0", "probe_amplitude = 0.0")
         .replace("[learner]", "[learner]\nlearn_from = 0.9")
     )
     out = tmp_path / "o"

@@ -27,7 +27,7 @@ def linear_scenario_dict() -> dict[str, Any]:
             "warm_start": {"kind": "none", "radius": 1.0},
             "policy_iterations": 0,
             "bank": {"windows": 60},
-            "probe_amplitude": 0.01,
+            "probe_amplitude": 0.5,
         },
         "simulation": {"x0": [0.5, -0.5], "horizon": 1.0},
     }

@@ -177,12 +177,9 @@ def _template_critic(sc: Scenario) -> CriticLaw:
 
 
 def _probe(sc: Scenario, n_input: int) -> MultiSineProbe | None:
-    lrn = sc.learner
-    if lrn.probe_amplitude <= 0:
-        return None
-    return MultiSineProbe(
-        amplitude=lrn.probe_amplitude, freqs=R.PROBE_FREQUENCIES, dim=n_input, seed=sc.seed
-    )
+    from ptirl.experiments.build import probe
+
+    return probe(sc, n_input)  # the one probe of ptirl run (input units scaled by ū)
 
 
 def _controller(

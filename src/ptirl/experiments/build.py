@@ -76,6 +76,7 @@ __all__ = [
     "design_for",
     "game_lambda_x",
     "initial_weights",
+    "probe_pre_activation",
     "scenario_controller",
 ]
 
@@ -381,14 +382,20 @@ def build_critic(sc: Scenario, res: DesignResult) -> CriticLaw:
     return critic_law(sc, critic_gain(sc, res))
 
 
+def probe_pre_activation(sc: Scenario) -> float:
+    """The probe's amplitude on the policy pre-activation: ``learner.probe_amplitude`` (in
+    input units) over ``max_j ū_j``, so that no input channel is probed by more than
+    ``probe_amplitude`` (the paper's 4 N·m at ū = 8 N·m gives 0.5 exactly)."""
+    return float(sc.learner.probe_amplitude) / max(float(u) for u in sc.game.u_bar)
+
+
 def probe(sc: Scenario, n_input: int) -> MultiSineProbe | None:
-    """The probing multi-sine of ``learner.probe_amplitude`` (``None`` at 0), phases from
-    the scenario's seed."""
-    lrn = sc.learner
-    if lrn.probe_amplitude <= 0:
+    """The probing multi-sine of ``learner.probe_amplitude`` (``None`` at 0) on the policy
+    pre-activation (:func:`probe_pre_activation`), phases from the scenario's seed."""
+    if sc.learner.probe_amplitude <= 0:
         return None
     return MultiSineProbe(
-        amplitude=lrn.probe_amplitude, freqs=PROBE_FREQUENCIES, dim=n_input, seed=sc.seed
+        amplitude=probe_pre_activation(sc), freqs=PROBE_FREQUENCIES, dim=n_input, seed=sc.seed
     )
 
 

@@ -376,7 +376,11 @@ class LearnerSpec(BaseModel):
         "λx, after the warm start and before the run; in [0, 100]",
     )
     probe_amplitude: Annotated[float, Field(ge=0)] = Field(
-        0.5, description="probing amplitude on the policy pre-activation (dimensionless)"
+        4.0,
+        description="amplitude of the probing multi-sine in input units [N·m for the arm], "
+        ">= 0 (0: no probe); it enters the policy pre-activation as probe_amplitude / "
+        "max_j game.u_bar_j, so no channel is probed by more than this and the input stays "
+        "within ±ū (the paper's 4 N·m at ū = 8 N·m is 0.5 on the pre-activation)",
     )
     off_policy: Literal["off", "input", "full"] = Field(
         "full", description="off-policy correction of the bank windows (see IRLController)"
