@@ -185,6 +185,8 @@ def test_default_sweep_radii_are_scaled_to_omega(tmp_path: Path) -> None:
     path = _file(tmp_path, "[simulation]\nomega_radius = 2.0\nx0 = [1.0, 0.0, 0.0, 0.0]\n")
     radii = load_sweep(str(path)).initial_states.radii
     assert radii == pytest.approx([r / 2 for r in PAPER_RADII])
+    larger = _file(tmp_path, "[simulation]\nomega_radius = 10.0\n", "large.toml")
+    assert load_sweep(str(larger)).initial_states.radii == list(PAPER_RADII)
 
 
 @pytest.mark.parametrize(

@@ -110,8 +110,8 @@ def method_tables(texts: list[str]) -> list[dict[str, Any]]:
 
 
 def _overrides(args: argparse.Namespace, omega_radius: float = 4.0) -> dict[str, Any]:
-    """The sweep fields the flags set; ``--quick``'s radii scaled to Ω (``omega_radius``)
-    like the default radii (the paper's Ω has radius 4)."""
+    """The sweep fields the flags set; ``--quick``'s radii scaled down to an Ω
+    (``omega_radius``) smaller than the paper's (radius 4), like the default radii."""
     quick = args.quick
     out: dict[str, Any] = {
         "n_runs": args.n_runs if args.n_runs is not None else QUICK["n_runs"] if quick else None,
@@ -122,7 +122,7 @@ def _overrides(args: argparse.Namespace, omega_radius: float = 4.0) -> dict[str,
         "keep_trajectories": True if args.trajectories else None,
         "methods": method_tables(args.methods) if args.methods else None,
     }
-    scale = omega_radius / 4.0
+    scale = min(1.0, omega_radius / 4.0)
     quick_radii = [r * scale for r in QUICK_RADII] if scale != 1.0 else QUICK_RADII
     radii = args.radii or (quick_radii if quick else None)
     if radii:

@@ -138,8 +138,8 @@ MAX_TRAJECTORY_RUNS = 64
 
 #: The paper's multi-IC levels ``‖x0‖`` (``sec:simulation``).
 PAPER_RADII = (0.55, 1.02, 1.48, 1.94, 2.40)
-#: The paper's Ω radius: the default radii are :data:`PAPER_RADII` scaled by
-#: ``simulation.omega_radius / PAPER_OMEGA_RADIUS``.
+#: The paper's Ω radius: the default radii are :data:`PAPER_RADII` scaled down by
+#: ``simulation.omega_radius / PAPER_OMEGA_RADIUS`` when Ω is smaller than the paper's.
 PAPER_OMEGA_RADIUS = 4.0
 
 # --------------------------------------------------------------------------- schema
@@ -187,8 +187,8 @@ class InitialStateSpec(BaseModel):
     )
     radii: list[PosFloat] = Field(
         list(PAPER_RADII),
-        description="shells: radii (default: the paper's multi-IC levels, scaled by "
-        "simulation.omega_radius / 4 in a sweep)",
+        description="shells: radii (default: the paper's multi-IC levels, times "
+        "simulation.omega_radius / 4 in a sweep whose Ω is smaller than the paper's)",
     )
     low: list[float] | None = Field(None, description="box: lower corner")
     high: list[float] | None = Field(None, description="box: upper corner")
@@ -286,15 +286,16 @@ class SweepSpec(BaseModel):
     @model_validator(mode="before")
     @classmethod
     def _radii_in_omega(cls, data: Any) -> Any:
-        """Default shells scaled to the scenario's Ω: the paper's radii times
-        ``simulation.omega_radius / 4`` (the paper's Ω), so the paper's sweep is unchanged."""
+        """Default shells inside the scenario's Ω: the paper's radii, times
+        ``simulation.omega_radius / 4`` when Ω is smaller than the paper's (radius 4), so a
+        sweep on the paper's Ω or a larger one is unchanged."""
         if not isinstance(data, dict):
             return data
         sc = data.get("scenario")
         init = data.get("initial_states", {})
         if not isinstance(sc, Scenario) or not isinstance(init, dict) or "radii" in init:
             return data
-        scale = sc.simulation.omega_radius / PAPER_OMEGA_RADIUS
+        scale = min(1.0, sc.simulation.omega_radius / PAPER_OMEGA_RADIUS)
         radii = list(PAPER_RADII) if scale == 1.0 else [r * scale for r in PAPER_RADII]
         return {**data, "initial_states": {**init, "radii": radii}}
 
