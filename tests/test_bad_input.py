@@ -236,3 +236,13 @@ def test_the_probe_is_stated_in_input_units() -> None:
     assert sine is not None
     assert sine.amplitude == pytest.approx(0.04)  # the same ±4 N·m of input, not ±50
     assert probe(updated(paper, {"learner": {"probe_amplitude": 0.0}}), 2) is None
+
+
+@pytest.mark.parametrize("scale", [0.75, 1.0, 1.5])
+def test_the_sweep_keeps_the_probe_pre_activation_at_each_u_bar(scale: float) -> None:
+    from ptirl.experiments.build import probe_pre_activation
+    from ptirl.experiments.sweep import MethodSpec, apply_method
+
+    sc = apply_method(BUILTIN["paper-tp2.2"], MethodSpec(), scale)
+    assert sc.game.u_bar == [8.0 * scale, 8.0 * scale]
+    assert probe_pre_activation(sc) == 0.5

@@ -478,14 +478,20 @@ def load_sweep(source: str, overrides: dict[str, Any] | None = None) -> SweepSpe
 
 
 def apply_method(sc: Scenario, method: MethodSpec, u_bar_scale: float = 1.0) -> Scenario:
-    """The base scenario with the method's law, gain and ``λx`` and ``ū`` scaled."""
+    """The base scenario with the method's law, gain and ``λx`` and ``ū`` scaled.
+
+    The probe (``learner.probe_amplitude``, input units) scales with ``ū``, so each ``ū`` of
+    the search is excited with the same pre-activation probe (as before the probe was
+    stated in input units)."""
     data = sc.model_dump()
     data["learner"]["law"] = method.law
     if method.gain is not None:
         data["learner"]["gain"] = method.gain
     if method.lambda_x is not None:
         data["game"]["lambda_x"] = method.lambda_x
-    data["game"]["u_bar"] = [u_bar_scale * u for u in sc.game.u_bar]
+    if u_bar_scale != 1.0:
+        data["game"]["u_bar"] = [u_bar_scale * u for u in sc.game.u_bar]
+        data["learner"]["probe_amplitude"] = u_bar_scale * sc.learner.probe_amplitude
     return Scenario.model_validate(data)
 
 
