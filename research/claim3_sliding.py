@@ -33,7 +33,7 @@ ap.add_argument("--qcones", action="store_true", help="also the position norms |
 ap.add_argument("--pi", type=int, default=3)
 ap.add_argument("--ws", type=int, default=3)
 ap.add_argument("--seed", type=int, default=0)
-ap.add_argument("--probe", type=float, default=0.5)
+ap.add_argument("--probe", type=float, default=4.0, help="probe amplitude [N·m] (input units)")
 ap.add_argument("--radius", type=float, default=2.0)
 ap.add_argument("--learn-from", type=float, default=0.0)
 ap.add_argument("--relative", type=float, default=0.0, help="floor of |c| in 1/|c| weights; 0: off")
