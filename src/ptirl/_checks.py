@@ -6,6 +6,7 @@ range; never ``assert`` (stripped under ``python -O``).
 
 from __future__ import annotations
 
+import importlib
 import math
 import numbers
 from typing import Any
@@ -75,3 +76,28 @@ def check_int(name: str, value: Any, *, low: int) -> int:
     if n < low:
         raise ValueError(f"{name} = {n} is outside its allowed range [{low}, inf)")
     return n
+
+
+def import_attribute(path: str, *, what: str, allowed: str) -> tuple[Any, str]:
+    """Import ``"package.module:name"`` and return ``(object, name)``, or raise ``ValueError``.
+
+    ``what`` names the path in messages (``"plant"``, ``"signal"``); ``allowed`` is the form
+    shown for a malformed path (``"'package.module:ClassName'"``). A path without ``:``, a
+    module that cannot be imported and a missing attribute each raise with the path named.
+    """
+    module_name, sep, attr = path.partition(":")
+    if not sep or not module_name or not attr:
+        raise ValueError(f"{what} path {path!r}; allowed: {allowed}")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(
+            f"{what} path {path!r}: cannot import module {module_name!r}: {exc}"
+        ) from exc
+    try:
+        obj = getattr(module, attr)
+    except AttributeError:
+        raise ValueError(
+            f"{what} path {path!r}: module {module_name!r} has no attribute {attr!r}"
+        ) from None
+    return obj, attr

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import abc
 import dataclasses
-import importlib
 import math
 from collections.abc import Callable
 from typing import Any, final
@@ -23,7 +22,7 @@ import ptirl._jax  # noqa: F401
 import jax
 import jax.numpy as jnp
 
-from ptirl._checks import check_int, check_positive, check_real
+from ptirl._checks import check_int, check_positive, check_real, import_attribute
 
 __all__ = [
     "DecayingMultiSine",
@@ -235,18 +234,7 @@ def load_signal(path: str, *, bound: float = math.inf) -> Signal:
     Raises ``ValueError`` for a malformed path, a missing module or attribute, an object that
     is not callable, or a bad output.
     """
-    module_name, sep, attr = path.partition(":")
-    if not sep or not module_name or not attr:
-        raise ValueError(f"signal path {path!r}; allowed: 'package.module:function'")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ValueError(
-            f"signal path {path!r}: cannot import module {module_name!r}: {exc}"
-        ) from exc
-    if not hasattr(module, attr):
-        raise ValueError(f"signal path {path!r}: module {module_name!r} has no attribute {attr!r}")
-    obj = getattr(module, attr)
+    obj, attr = import_attribute(path, what="signal", allowed="'package.module:function'")
     if isinstance(obj, Signal):
         return obj
     if not callable(obj) or isinstance(obj, type):

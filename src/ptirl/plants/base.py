@@ -7,7 +7,6 @@ functions and never imports this package.
 from __future__ import annotations
 
 import abc
-import importlib
 import inspect
 from collections.abc import Callable
 from typing import Any, cast
@@ -16,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 import ptirl._jax  # noqa: F401
+from ptirl._checks import import_attribute
 
 # isort: split
 import jax
@@ -135,21 +135,7 @@ def load_plant(path: str, **params: Any) -> ControlAffinePlant:
     Raises ``ValueError`` for a malformed path, a missing module or attribute, an attribute
     that is not a class, bad parameters or a wrong interface.
     """
-    module_name, sep, attr = path.partition(":")
-    if not sep or not module_name or not attr:
-        raise ValueError(f"plant path {path!r}; allowed: 'package.module:ClassName'")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ValueError(
-            f"plant path {path!r}: cannot import module {module_name!r}: {exc}"
-        ) from exc
-    try:
-        obj = getattr(module, attr)
-    except AttributeError:
-        raise ValueError(
-            f"plant path {path!r}: module {module_name!r} has no attribute {attr!r}"
-        ) from None
+    obj, attr = import_attribute(path, what="plant", allowed="'package.module:ClassName'")
     if not inspect.isclass(obj):
         raise ValueError(f"plant path {path!r}: {attr!r} is a {type(obj).__name__}, not a class")
     # Dimensions may be set in __init__, so only the maps are checked on the class.
