@@ -4,7 +4,7 @@ saving. Package-internal."""
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -135,6 +135,52 @@ def _mark_phases(
         ax.axvspan(a, b, color="tab:green", alpha=0.08, lw=0, label=label)
     _mark_times(ax, marks, styles=(":", "-.", (0, (5, 2, 1, 2))), color="0.35")
     _mark_deadline(ax, deadline)
+
+
+def draw_state_panels(
+    axes: Iterable[plt.Axes],
+    t: np.ndarray,
+    x: np.ndarray,
+    labels: Sequence[str],
+    groups: Sequence[tuple[str | None, list[int]]],
+    *,
+    marks: Sequence[Mark],
+    spans: Sequence[Span],
+    deadline: float | None,
+    fontsize: float,
+) -> None:
+    """Draw the states ``x`` (``(len(t), n)``) on ``axes``, one axis per unit group of
+    :func:`_unit_groups`, with the design times and ``T_p`` and a one-row legend."""
+    for ax, (unit, idx) in zip(axes, groups, strict=True):
+        for i in idx:
+            ax.plot(t, x[:, i], color=f"C{i}", label=_split_unit(labels[i])[0])
+        _mark_phases(ax, marks, spans, deadline)
+        ax.set_ylabel(f"state [{unit}]" if unit else "state")
+        handles, names = ax.get_legend_handles_labels()
+        ax.legend(handles[: len(idx)], names[: len(idx)], ncol=len(idx), fontsize=fontsize)
+
+
+def draw_norm_panel(
+    ax: plt.Axes,
+    t: np.ndarray,
+    state_norm: np.ndarray,
+    labels: Sequence[str],
+    *,
+    r_x: float | None,
+    marks: Sequence[Mark],
+    spans: Sequence[Span],
+    deadline: float | None,
+    fontsize: float,
+) -> None:
+    """Draw ``‖x‖`` on a log scale on ``ax`` (floored at 1e-12) with ``r_x`` (when given),
+    the design times and ``T_p``; the time axis is labelled."""
+    ax.semilogy(t, np.maximum(state_norm, 1e-12), label=r"$\|x\|_2$")
+    if r_x is not None:
+        ax.axhline(r_x, color="tab:red", ls="--", lw=1.0, label=f"$r_x$ = {r_x:g}")
+    _mark_phases(ax, marks, spans, deadline)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(_norm_label(labels))
+    ax.legend(fontsize=fontsize, loc="upper right")
 
 
 def _bound_lines(

@@ -21,13 +21,14 @@ from ptirl.plotting._style import (
     _mark_phases,
     _mark_times,
     _norm_label,
-    _split_unit,
     _state_labels,
     _symmetric_limits,
     _thin,
     _unit_groups,
     design_marks,
     design_spans,
+    draw_norm_panel,
+    draw_state_panels,
 )
 from ptirl.plotting.run import _time_symlog, math_label
 from ptirl.simulate import Trajectory
@@ -128,23 +129,29 @@ def plot_states_deadlines(
     for j, (title, traj, deadline) in enumerate(panels):
         marks, spans = _panel_marks(designs, j)
         sel = _thin(len(traj.t))
-        for r, (unit, idx) in enumerate(units):
-            ax = axes[r, j]
-            for i in idx:
-                ax.plot(traj.t[sel], traj.x[sel, i], color=f"C{i}", label=_split_unit(labels[i])[0])
-            _mark_phases(ax, marks, spans, deadline)
-            if r == 0:
-                ax.set_title(title)
-            ax.set_ylabel(f"state [{unit}]" if unit else "state")
-            handles, names = ax.get_legend_handles_labels()
-            ax.legend(handles[: len(idx)], names[: len(idx)], ncol=len(idx), fontsize=7)
-        axn = axes[-1, j]
-        axn.semilogy(traj.t[sel], np.maximum(traj.state_norm[sel], 1e-12), label=r"$\|x\|_2$")
-        axn.axhline(r_x, color="tab:red", ls="--", lw=1.0, label=f"$r_x$ = {r_x:g}")
-        _mark_phases(axn, marks, spans, deadline)
-        axn.set_xlabel("time [s]")
-        axn.set_ylabel(_norm_label(labels))
-        axn.legend(fontsize=6, loc="upper right")
+        draw_state_panels(
+            axes[:-1, j],
+            traj.t[sel],
+            traj.x[sel],
+            labels,
+            units,
+            marks=marks,
+            spans=spans,
+            deadline=deadline,
+            fontsize=7,
+        )
+        axes[0, j].set_title(title)
+        draw_norm_panel(
+            axes[-1, j],
+            traj.t[sel],
+            traj.state_norm[sel],
+            labels,
+            r_x=r_x,
+            marks=marks,
+            spans=spans,
+            deadline=deadline,
+            fontsize=6,
+        )
     return fig
 
 

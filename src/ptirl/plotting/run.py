@@ -18,13 +18,13 @@ from ptirl.plotting._style import (
     _bound_lines,
     _mark_deadline,
     _mark_phases,
-    _norm_label,
-    _split_unit,
     _state_labels,
     _symmetric_limits,
     _unit_groups,
     design_marks,
     design_spans,
+    draw_norm_panel,
+    draw_state_panels,
     exogenous_bounds,
     plant_labels,
 )
@@ -54,21 +54,28 @@ def plot_states(
         constrained_layout=True,
         gridspec_kw={"height_ratios": [1.0] * len(groups) + [1.3]},
     )
-    for ax, (unit, idx) in zip(axes[:-1], groups, strict=True):
-        for i in idx:
-            ax.plot(traj.t, traj.x[:, i], color=f"C{i}", label=_split_unit(labels[i])[0])
-        _mark_phases(ax, marks, spans, deadline)
-        ax.set_ylabel(f"state [{unit}]" if unit else "state")
-        handles, names = ax.get_legend_handles_labels()
-        ax.legend(handles[: len(idx)], names[: len(idx)], ncol=len(idx), fontsize=8)
-    axn = axes[-1]
-    axn.semilogy(traj.t, np.maximum(traj.state_norm, 1e-12), label=r"$\|x\|_2$")
-    if r_x is not None:
-        axn.axhline(r_x, color="tab:red", ls="--", lw=1.0, label=f"$r_x$ = {r_x:g}")
-    _mark_phases(axn, marks, spans, deadline)
-    axn.set_xlabel("time [s]")
-    axn.set_ylabel(_norm_label(labels))
-    axn.legend(fontsize=7, loc="upper right")
+    draw_state_panels(
+        axes[:-1],
+        traj.t,
+        traj.x,
+        labels,
+        groups,
+        marks=marks,
+        spans=spans,
+        deadline=deadline,
+        fontsize=8,
+    )
+    draw_norm_panel(
+        axes[-1],
+        traj.t,
+        traj.state_norm,
+        labels,
+        r_x=r_x,
+        marks=marks,
+        spans=spans,
+        deadline=deadline,
+        fontsize=7,
+    )
     return fig
 
 
