@@ -60,33 +60,33 @@ class CriticLaw(abc.ABC):
         return prox_step(weights, omega, target, mask, self.gain * dt, self.exponents)
 
 
-def _two_power_checks(gain: float, gamma1: float, gamma2: float) -> tuple[float, float, float]:
-    return (
-        check_positive("gain", gain),
-        check_real("gamma1", gamma1, low=0.0, high=1.0),
-        check_real("gamma2", gamma2, low=1.0),
-    )
-
-
 @dataclass(frozen=True)
-class PredefinedTimeCritic(CriticLaw):
-    """The predefined-time two-power law ``eq:critic_update`` with ``α_c`` from the design.
-
-    Build it with :meth:`from_design` so the gain is the one the deadline implies.
-    """
+class _TwoPowerLaw(CriticLaw):
+    """The two-power law ``eq:critic_update``: a gain and the powers ``(γ1, γ2)``."""
 
     gain: float
     gamma1: float = 0.5
     gamma2: float = 2.0
-    name: str = "predefined_time"
 
     def __post_init__(self) -> None:
-        _two_power_checks(self.gain, self.gamma1, self.gamma2)
+        check_positive("gain", self.gain)
+        check_real("gamma1", self.gamma1, low=0.0, high=1.0)
+        check_real("gamma2", self.gamma2, low=1.0)
 
     @property
     def exponents(self) -> tuple[float, ...]:
         """``(γ1, γ2)``: the two powers of ``eq:critic_objective``."""
         return (float(self.gamma1), float(self.gamma2))
+
+
+@dataclass(frozen=True)
+class PredefinedTimeCritic(_TwoPowerLaw):
+    """The predefined-time two-power law ``eq:critic_update`` with ``α_c`` from the design.
+
+    Build it with :meth:`from_design` so the gain is the one the deadline implies.
+    """
+
+    name: str = "predefined_time"
 
     @classmethod
     def from_design(cls, design: Any) -> PredefinedTimeCritic:
@@ -96,21 +96,10 @@ class PredefinedTimeCritic(CriticLaw):
 
 
 @dataclass(frozen=True)
-class FixedTimeCritic(CriticLaw):
+class FixedTimeCritic(_TwoPowerLaw):
     """The two-power law with a fixed gain not derived from a deadline (fixed-time IRL)."""
 
-    gain: float
-    gamma1: float = 0.5
-    gamma2: float = 2.0
     name: str = "fixed_time"
-
-    def __post_init__(self) -> None:
-        _two_power_checks(self.gain, self.gamma1, self.gamma2)
-
-    @property
-    def exponents(self) -> tuple[float, ...]:
-        """``(γ1, γ2)``: the two powers of ``eq:critic_objective``."""
-        return (float(self.gamma1), float(self.gamma2))
 
 
 @dataclass(frozen=True)
