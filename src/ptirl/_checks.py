@@ -11,6 +11,8 @@ import math
 import numbers
 from typing import Any
 
+import numpy as np
+
 
 def _fmt_interval(low: float | None, high: float | None, low_open: bool, high_open: bool) -> str:
     lo = "-inf" if low is None else f"{low:g}"
@@ -101,3 +103,14 @@ def import_attribute(path: str, *, what: str, allowed: str) -> tuple[Any, str]:
             f"{what} path {path!r}: module {module_name!r} has no attribute {attr!r}"
         ) from None
     return obj, attr
+
+
+def check_finite_array(name: str, value: np.ndarray) -> np.ndarray:
+    """Return ``value`` made read-only if every entry is finite, or raise ``ValueError``.
+
+    The message names ``name`` and lists the entries.
+    """
+    if not np.all(np.isfinite(value)):
+        raise ValueError(f"{name} = {value.tolist()} has non-finite entries; allowed: finite")
+    value.setflags(write=False)
+    return value

@@ -22,7 +22,13 @@ import ptirl._jax  # noqa: F401
 import jax
 import jax.numpy as jnp
 
-from ptirl._checks import check_int, check_positive, check_real, import_attribute
+from ptirl._checks import (
+    check_finite_array,
+    check_int,
+    check_positive,
+    check_real,
+    import_attribute,
+)
 
 __all__ = [
     "DecayingMultiSine",
@@ -57,10 +63,7 @@ def _table(name: str, value: ArrayLike, shape: tuple[int, ...] | None = None) ->
         raise ValueError(f"{name} has shape {v.shape}; allowed: (dim, K)")
     if shape is not None and v.shape != shape:
         raise ValueError(f"{name} has shape {v.shape}; expected {shape} like amplitudes")
-    if not np.all(np.isfinite(v)):
-        raise ValueError(f"{name} = {v.tolist()} has non-finite entries; allowed: finite")
-    v.setflags(write=False)
-    return v
+    return check_finite_array(name, v)
 
 
 @final

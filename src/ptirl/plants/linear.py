@@ -13,6 +13,7 @@ import ptirl._jax  # noqa: F401
 import jax
 import jax.numpy as jnp
 
+from ptirl._checks import check_finite_array
 from ptirl.plants.base import ControlAffinePlant
 
 __all__ = ["LinearPlant"]
@@ -22,10 +23,7 @@ def _matrix(name: str, value: object) -> np.ndarray:
     m = np.array(value, dtype=np.float64)
     if m.ndim != 2:
         raise ValueError(f"{name} has shape {m.shape}; allowed: a 2-D matrix")
-    if not np.all(np.isfinite(m)):
-        raise ValueError(f"{name} = {m.tolist()} has non-finite entries; allowed: finite")
-    m.setflags(write=False)
-    return m
+    return check_finite_array(name, m)
 
 
 @final
