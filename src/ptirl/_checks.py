@@ -6,9 +6,12 @@ range; never ``assert`` (stripped under ``python -O``).
 
 from __future__ import annotations
 
+import importlib
 import math
 import numbers
 from typing import Any
+
+import numpy as np
 
 
 def _fmt_interval(low: float | None, high: float | None, low_open: bool, high_open: bool) -> str:
@@ -75,3 +78,39 @@ def check_int(name: str, value: Any, *, low: int) -> int:
     if n < low:
         raise ValueError(f"{name} = {n} is outside its allowed range [{low}, inf)")
     return n
+
+
+def import_attribute(path: str, *, what: str, allowed: str) -> tuple[Any, str]:
+    """Import ``"package.module:name"`` and return ``(object, name)``, or raise ``ValueError``.
+
+    ``what`` names the path in messages (``"plant"``, ``"signal"``); ``allowed`` is the form
+    shown for a malformed path (``"'package.module:ClassName'"``). A path without ``:``, a
+    module that cannot be imported and a missing attribute each raise with the path named.
+    """
+    module_name, sep, attr = path.partition(":")
+    if not sep or not module_name or not attr:
+        raise ValueError(f"{what} path {path!r}; allowed: {allowed}")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(
+            f"{what} path {path!r}: cannot import module {module_name!r}: {exc}"
+        ) from exc
+    try:
+        obj = getattr(module, attr)
+    except AttributeError:
+        raise ValueError(
+            f"{what} path {path!r}: module {module_name!r} has no attribute {attr!r}"
+        ) from None
+    return obj, attr
+
+
+def check_finite_array(name: str, value: np.ndarray) -> np.ndarray:
+    """Return ``value`` made read-only if every entry is finite, or raise ``ValueError``.
+
+    The message names ``name`` and lists the entries.
+    """
+    if not np.all(np.isfinite(value)):
+        raise ValueError(f"{name} = {value.tolist()} has non-finite entries; allowed: finite")
+    value.setflags(write=False)
+    return value
