@@ -131,6 +131,7 @@ def draw_run_figures(
 
 
 def _run_run(args: argparse.Namespace) -> int:
+    from ptirl.experiments.metrics import describe_verdict
     from ptirl.experiments.runner import RunInterrupted, run_scenario
     from ptirl.experiments.scenario import load_scenario
     from ptirl.results import ManifestStart, check_writable
@@ -163,6 +164,9 @@ def _run_run(args: argparse.Namespace) -> int:
         f"{scenario.name}: status {result.status}"
         + (f" ({result.reason})" if result.reason else "")
     )
+    verdict = m.get("deadline_verdict")
+    if isinstance(verdict, dict):
+        print(f"  {describe_verdict(verdict)}")
     for key in (
         "state_norm_at_deadline",
         "entry_time",

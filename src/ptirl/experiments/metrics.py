@@ -13,7 +13,15 @@ from ptirl.experiments.scenario import Scenario
 from ptirl.signals import PaperAttack, PaperDisturbance
 from ptirl.simulate import Trajectory
 
-__all__ = ["check_trajectory", "compute_metrics", "entry_time", "exogenous_assumptions"]
+__all__ = [
+    "check_trajectory",
+    "compute_metrics",
+    "deadline_verdict",
+    "describe_verdict",
+    "entry_time",
+    "exogenous_assumptions",
+    "meets_deadline",
+]
 
 
 def entry_time(t: np.ndarray, norm: np.ndarray, r_x: float) -> float | None:
@@ -23,6 +31,76 @@ def entry_time(t: np.ndarray, norm: np.ndarray, r_x: float) -> float | None:
         return float(t[0])
     last = int(outside[-1])
     return None if last == len(t) - 1 else float(t[last + 1])
+
+
+def meets_deadline(entry: Any, deadline: Any, ok: Any = True) -> Any:
+    """Whether a run meets its deadline: it ran to the end (``ok``) and ``‖x(t)‖ <= r_x`` on
+    ``[T_p, end]``, i.e. its :func:`entry_time` is at most ``T_p``. Elementwise over arrays
+    (the sweep's runs; an entry time of NaN, never entered, does not meet it)."""
+    with np.errstate(invalid="ignore"):
+        return np.logical_and(ok, np.less_equal(entry, deadline))
+
+
+def deadline_verdict(
+    t: np.ndarray, norm: np.ndarray, r_x: float, deadline: float, *, complete: bool
+) -> dict[str, Any]:
+    """The deadline verdict of one run (``summary.json``'s ``metrics.deadline_verdict``).
+
+    ``verdict``: ``"met"`` (:func:`meets_deadline`), ``"missed"`` (complete and not met, or
+    outside ``r_x`` at a sample after ``T_p`` before it stopped), ``"not reached"`` (stopped
+    before ``T_p``) or ``"undetermined"`` (stopped after ``T_p``, inside ``r_x`` until then).
+    ``entry_time``: as :func:`entry_time` (``None``: never entered, or not known for a run
+    that stopped); ``late_by``: ``entry_time - T_p`` when it entered late; ``excess_at_deadline``:
+    ``‖x(T_p)‖ - r_x`` (``None`` when ``T_p`` was not reached).
+    """
+    until = float(t[-1]) if len(t) else None
+    reached = until is not None and deadline <= until + 1e-9 * max(1.0, abs(deadline))
+    j = int(np.argmin(np.abs(t - deadline))) if reached else None
+    at_deadline = float(norm[j]) if j is not None else None
+    entry = entry_time(t, norm, r_x) if len(t) else None
+    after = t >= deadline - 1e-9 * max(1.0, abs(deadline))
+    outside_after = bool(np.any(norm[after] > r_x)) if len(t) else False
+    if not reached:
+        verdict = "not reached"
+    elif complete:
+        met = bool(meets_deadline(math.nan if entry is None else entry, deadline))
+        verdict = "met" if met else "missed"
+    else:
+        verdict = "missed" if outside_after else "undetermined"
+    known_entry = entry if complete else None
+    return {
+        "verdict": verdict,
+        "deadline": deadline,
+        "r_x": r_x,
+        "entry_time": known_entry,
+        "late_by": (
+            known_entry - deadline if known_entry is not None and known_entry > deadline else None
+        ),
+        "state_norm_at_deadline": at_deadline,
+        "excess_at_deadline": None if at_deadline is None else at_deadline - r_x,
+        "simulated_until": until,
+    }
+
+
+def describe_verdict(v: dict[str, Any]) -> str:
+    """The verdict of :func:`deadline_verdict` in one line (``ptirl run`` and ``ptirl show``)."""
+    head = f"deadline T_p = {v['deadline']:g} s, r_x = {v['r_x']:g}: {v['verdict']}"
+    if v["verdict"] == "not reached":
+        until = v.get("simulated_until")
+        return head + (f" (stopped at t = {until:.4g} s)" if until is not None else "")
+    parts = []
+    if v.get("state_norm_at_deadline") is not None:
+        parts.append(f"‖x(T_p)‖ = {v['state_norm_at_deadline']:.4g}")
+    if v["verdict"] == "missed":
+        if v.get("late_by") is not None:
+            parts.append(f"entered at t = {v['entry_time']:.4g} s, {v['late_by']:.4g} s late")
+        elif v.get("entry_time") is None and v.get("excess_at_deadline") is not None:
+            parts.append(
+                f"still outside r_x at the end; ‖x(T_p)‖ - r_x = {v['excess_at_deadline']:.4g}"
+            )
+    elif v["verdict"] == "met" and v.get("entry_time") is not None:
+        parts.append(f"entry time {v['entry_time']:.4g} s")
+    return head + (f" ({', '.join(parts)})" if parts else "")
 
 
 def _assumption(
@@ -115,11 +193,15 @@ def compute_metrics(
     bank: bool,
     stack_sigma: tuple[float, float],
     u_bar: np.ndarray,
+    complete: bool = True,
 ) -> dict[str, Any]:
-    """The ``metrics`` block of ``summary.json``."""
+    """The ``metrics`` block of ``summary.json``. ``complete``: the run reached its horizon
+    (else its deadline verdict is ``"not reached"``, ``"undetermined"`` or ``"missed"``)."""
     norm = np.linalg.norm(traj.x, axis=1)
     t = traj.t
     j_dead = round(res.T_p / (t[1] - t[0])) if len(t) > 1 else 0
+    if len(t) and res.T_p > t[-1] + 1e-9 * max(1.0, res.T_p):
+        j_dead = len(norm)  # T_p was never reached: no state at the deadline
     reached = np.nonzero(traj.sigma_min >= sigma_req)[0]
     informativity_time: float | None
     if bank:
@@ -140,4 +222,5 @@ def compute_metrics(
         "r_x": r_x,
         "deadline": res.T_p,
         "simulated_until": float(t[-1]),
+        "deadline_verdict": deadline_verdict(t, norm, r_x, res.T_p, complete=complete),
     }

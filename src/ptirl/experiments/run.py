@@ -39,7 +39,12 @@ from ptirl.basis import Basis
 from ptirl.design import DesignResult
 from ptirl.experiments import stages
 from ptirl.experiments.build import ScenarioError, build_scenario, one_line
-from ptirl.experiments.metrics import check_trajectory, compute_metrics, exogenous_assumptions
+from ptirl.experiments.metrics import (
+    check_trajectory,
+    compute_metrics,
+    deadline_verdict,
+    exogenous_assumptions,
+)
 from ptirl.experiments.scenario import QuadraticPISpec, Scenario
 from ptirl.experiments.stages import WarmStart, deadline_term_acts, warm_start_key
 from ptirl.learner import IRLController, ReplayStack
@@ -374,6 +379,7 @@ def run_prepared(
         bank=lrn.data == "bank",
         stack_sigma=(smin, cond),
         u_bar=np.asarray(sc.game.u_bar),
+        complete=status == "ok",
     )
     metrics["data_collection_time"] = prep.data_time
     if prep.warm_start is not None:
@@ -461,6 +467,13 @@ def stopped_result(
     assumptions: dict[str, Any] | None = None,
 ) -> RunResult:
     """A run stopped before the compiled loop returned: no trajectory, the rest kept."""
+    none = np.empty(0)
+    metrics = {
+        **metrics,
+        "deadline_verdict": deadline_verdict(
+            none, none, sc.simulation.r_x, res.T_p, complete=False
+        ),
+    }
     error = None
     if exc is not None:
         error = {
@@ -498,6 +511,7 @@ def at_deadline(result: RunResult, res: DesignResult) -> RunResult:
                 bank=sc.learner.data == "bank",
                 stack_sigma=(m.get("sigma_min", math.nan), m.get("cond", math.nan)),
                 u_bar=np.asarray(sc.game.u_bar),
+                complete=result.complete,
             )
         )
     return replace(result, design=res, metrics=metrics)

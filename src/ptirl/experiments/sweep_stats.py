@@ -14,6 +14,7 @@ from ptirl.experiments.batch import (
     FAIL_NONFINITE,
     FAIL_UNINFORMATIVE,
 )
+from ptirl.experiments.metrics import meets_deadline
 from ptirl.experiments.scenario import Scenario
 
 __all__ = ["metrics_table", "summarize"]
@@ -67,7 +68,7 @@ def metrics_table(
         "inside_at_deadline": ok & (out["norm_at_deadline"] <= r_x),
         "entry_time": entry,
         "entry_over_deadline": entry / deadline,
-        "meets_deadline": ok & (entry <= deadline),
+        "meets_deadline": meets_deadline(entry, deadline, ok),
         "max_abs_u": np.max(max_u, axis=1),
         "peak_u_over_bound": np.max(max_u / u_bar[None, :], axis=1),
         "u_bound_respected": np.all(max_u < u_bar[None, :], axis=1),

@@ -116,7 +116,9 @@ def _screened_swap(s: ReplayStack, omega: jnp.ndarray, target: jnp.ndarray) -> R
     :data:`_SCREEN_MARGIN`), no candidate can win and :func:`best_swap` would keep the stack: the
     decision, and so the stack, is exactly :func:`best_swap`'s (tests/test_learner_window_replay).
     """
-    return jax.lax.cond(cannot_improve(s, omega), lambda q: q, lambda q: best_swap(q, omega, target), s)
+    return jax.lax.cond(
+        cannot_improve(s, omega), lambda q: q, lambda q: best_swap(q, omega, target), s
+    )
 
 
 def ritz_bounds(s: ReplayStack, omega: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
