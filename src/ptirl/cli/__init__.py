@@ -141,15 +141,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(only=_requested_command(argv))
     args = parser.parse_args(argv)
+    from ptirl.cli._signals import exit_code, stop_signals, stopped_by
+
     try:
-        return int(args.handler(args))
+        with stop_signals():
+            return int(args.handler(args))
     except ValueError as exc:
         # One line whatever the message holds (keys and values from a file may hold breaks).
         print(" ".join(f"ptirl {args.command}: error: {exc}".split()), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"ptirl {args.command}: interrupted; nothing was written", file=sys.stderr)
-        return 130
+        print(
+            f"ptirl {args.command}: interrupted ({stopped_by()}); nothing was written",
+            file=sys.stderr,
+        )
+        return exit_code()
 
 
 if __name__ == "__main__":  # pragma: no cover

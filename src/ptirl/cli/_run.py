@@ -131,6 +131,9 @@ def draw_run_figures(
 
 
 def _run_run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from ptirl.cli._signals import exit_code, stopped_by
     from ptirl.experiments.metrics import describe_verdict
     from ptirl.experiments.runner import RunInterrupted, run_scenario
     from ptirl.experiments.scenario import load_scenario
@@ -150,6 +153,8 @@ def _run_run(args: argparse.Namespace) -> int:
             result = run_scenario(scenario, progress=_progress)
     except RunInterrupted as stop:
         result, interrupted = stop.partial, True
+        if stopped_by() != "Ctrl-C" and result.reason:
+            result = replace(result, reason=result.reason.replace("Ctrl-C", stopped_by()))
         _progress(f"{result.reason}; saving what was computed")
     save_run(
         out,
@@ -187,9 +192,11 @@ def _run_run(args: argparse.Namespace) -> int:
         )
     if interrupted:
         print(
-            f"ptirl run: interrupted: partial results in {out} (marked incomplete)", file=sys.stderr
+            f"ptirl run: interrupted ({stopped_by()}): partial results in {out} (marked "
+            "incomplete)",
+            file=sys.stderr,
         )
-        return EXIT_INTERRUPTED
+        return exit_code()
     if not result.complete:
         print(
             f"ptirl run: error: run incomplete: {result.reason}; partial results in {out}",

@@ -187,6 +187,7 @@ def _print_tables(result: Any) -> None:
 
 def _run_sweep(args: argparse.Namespace) -> int:
     from ptirl.cli._progress import TextProgress
+    from ptirl.cli._signals import exit_code, stopped_by
     from ptirl.experiments.batch import DaskExecutor, LocalExecutor
     from ptirl.experiments.sweep import load_sweep, run_sweep
     from ptirl.results import (
@@ -206,8 +207,11 @@ def _run_sweep(args: argparse.Namespace) -> int:
     try:
         result = run_sweep(spec, progress=progress, executor=executor)
     except KeyboardInterrupt:
-        print("ptirl sweep: interrupted before any run finished; nothing written", file=sys.stderr)
-        return 130
+        print(
+            f"ptirl sweep: interrupted ({stopped_by()}) before any run finished; nothing written",
+            file=sys.stderr,
+        )
+        return exit_code()
     finally:
         executor.close()
 
@@ -242,7 +246,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
 
     reason = None
     if result.interrupted:
-        reason = f"interrupted (Ctrl-C): {result.n_done} of {result.n_planned} runs done"
+        reason = f"interrupted ({stopped_by()}): {result.n_done} of {result.n_planned} runs done"
     write_results(
         out,
         force=args.force,
@@ -254,6 +258,6 @@ def _run_sweep(args: argparse.Namespace) -> int:
     _print_tables(result)
     if result.interrupted:
         print(f"{reason}; the partial tables are in {out}", file=sys.stderr)
-        return 130
+        return exit_code()
     print(f"results in {out}")
     return 0
