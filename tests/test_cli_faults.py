@@ -153,7 +153,7 @@ def test_ctrl_c_during_the_simulation_saves_what_exists(
     code, out = _run(tmp_path, ONLINE)
     line = _last_line(capsys.readouterr().err)
     assert code == 130
-    assert line == f"ptirl run: interrupted: partial results in {out} (marked incomplete)"
+    assert line == f"ptirl run: interrupted (Ctrl-C): partial results in {out} (marked incomplete)"
     manifest, summary = _incomplete(out)
     assert summary["status"] == "interrupted"
     assert "interrupted (Ctrl-C) during the simulation" in manifest["reason"]

@@ -14,7 +14,9 @@ import sys
 import time
 from pathlib import Path
 
-from ptirl.results import verify_results
+import numpy as np
+
+from ptirl.results import read_trajectory, verify_results
 from test_cli_run import SMALL
 
 MAIN = "import sys; from ptirl.cli import main; sys.exit(main())"
@@ -83,3 +85,27 @@ def test_sigterm_during_a_sweep_keeps_the_chunks_done(tmp_path: Path) -> None:
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] is True
     assert 4 <= summary["runs_done"] < 64
+
+
+LONG = SMALL.replace("horizon = 1.0", "horizon = 200.0")
+
+
+def test_ctrl_c_during_the_simulation_keeps_the_partial_trajectory(tmp_path: Path) -> None:
+    assert LONG != SMALL
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(LONG, encoding="utf-8")
+    out = tmp_path / "out"
+    args = ["run", str(scenario), "--out", str(out), "--no-figures"]
+    code, err = _signal_after(args, "simulating", signal.SIGINT, delay=1.5)
+    assert code == 128 + signal.SIGINT, err
+    assert "Traceback" not in err
+    manifest, summary = _incomplete(out)
+    assert "interrupted (Ctrl-C) during the simulation at t = " in manifest["reason"]
+    samples = summary["trajectory"]["samples"]
+    assert 0 < samples < 200_001
+    arrays = read_trajectory(out)
+    assert len(arrays["t"]) == samples
+    assert np.all(np.isfinite(arrays["x"]))
+    assert summary["trajectory"]["simulated_until"] == arrays["t"][-1] < 200.0
+    assert summary["metrics"]["simulated_until"] == arrays["t"][-1]
+    assert summary["metrics"]["deadline_verdict"]["verdict"] != "met"

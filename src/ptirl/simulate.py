@@ -18,7 +18,9 @@ module evaluates the drift ``f``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import signal
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, fields
 from typing import Any, Literal, NamedTuple
 
@@ -302,24 +304,7 @@ def make_simulator(
     axis of length ``n_steps + 1`` (the samples ``t_0 … t_n``).
     """
     h = check_positive("dt", controller.dt)
-
-    def record(s: Sample) -> StepRecord:
-        out = s.out
-        return StepRecord(
-            x=s.x,
-            u=s.u,
-            u_learned=out.u_learned,
-            a=attack(s.t),
-            d=disturbance(s.t),
-            weights=s.state_next.weights,
-            residual=out.residual,
-            sigma_min=out.sigma_min,
-            cond=out.cond,
-            cost_rate=out.cost_rate,
-            omega=out.omega,
-            target=out.target,
-            window_valid=out.window_valid,
-        )
+    record = _recorder(attack, disturbance)
 
     def loop(x0: jnp.ndarray, state0: ControllerState) -> tuple[ControllerState, StepRecord]:
         res = closed_loop(
@@ -338,6 +323,95 @@ def make_simulator(
     return jax.jit(loop)
 
 
+def _recorder(attack: Signal, disturbance: Signal) -> Callable[[Sample], StepRecord]:
+    def record(s: Sample) -> StepRecord:
+        out = s.out
+        return StepRecord(
+            x=s.x,
+            u=s.u,
+            u_learned=out.u_learned,
+            a=attack(s.t),
+            d=disturbance(s.t),
+            weights=s.state_next.weights,
+            residual=out.residual,
+            sigma_min=out.sigma_min,
+            cond=out.cond,
+            cost_rate=out.cost_rate,
+            omega=out.omega,
+            target=out.target,
+            window_valid=out.window_valid,
+        )
+
+    return record
+
+
+#: Samples per compiled call of :func:`simulate` (about): Ctrl-C and SIGTERM are seen
+#: between calls, so this bounds how long a stop waits; each call adds one dispatch and one
+#: copy to the host, far below a percent of a call's work (see :func:`chunk_length`).
+CHUNK_SAMPLES = 1000
+
+
+def chunk_length(n_samples: int, target: int = CHUNK_SAMPLES) -> int:
+    """The samples per compiled call for ``n_samples`` in all: the fewest calls of at most
+    about ``target`` samples, of equal length, so that the last call's padding is less than
+    one sample per call (e.g. 12001 samples: 13 calls of 924, 11 padded)."""
+    calls = max(1, -(-n_samples // target))
+    return -(-n_samples // calls)
+
+
+def make_chunk_simulator(
+    plant: ControlAffinePlant,
+    controller: IRLController,
+    *,
+    attack: Signal,
+    disturbance: Signal,
+    n_samples: int,
+    chunk: int,
+) -> Callable[[jnp.ndarray, ControllerState, jnp.ndarray], tuple[Any, Any, StepRecord]]:
+    """The loop of :func:`make_simulator` compiled for ``chunk`` samples from a sample index
+    ``start`` (traced: one compilation serves every chunk): ``run(x, state, start) -> (x,
+    state, records)`` with the carry to hand to the next chunk. Samples at or past
+    ``n_samples`` (the padding of the last chunk) leave the carry as it is; their records
+    are to be dropped. Chained over ``start = 0, chunk, 2·chunk, …`` the records are the
+    ones of :func:`make_simulator`, bit for bit (the same operations at every sample)."""
+    h = check_positive("dt", controller.dt)
+    record = _recorder(attack, disturbance)
+
+    def monitor(m: Any, s: Sample) -> tuple[Any, jnp.ndarray, Any, Any]:
+        active = s.j < n_samples
+        x = jnp.where(active, s.x_next, s.x)
+        state = jax.tree.map(lambda a, b: jnp.where(active, a, b), s.state_next, s.state)
+        return m, x, state, record(s)
+
+    def loop(
+        x0: jnp.ndarray, state0: ControllerState, start: jnp.ndarray
+    ) -> tuple[Any, Any, StepRecord]:
+        res = closed_loop(
+            plant,
+            controller_law(controller),
+            x0,
+            state0,
+            dt=h,
+            n_samples=chunk,
+            attack=attack,
+            disturbance=disturbance,
+            start=start,
+            monitor=monitor,
+        )
+        return res.x, res.state, res.records
+
+    return jax.jit(loop)
+
+
+class SimulationInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or SIGTERM as :mod:`ptirl.cli` handles it) during :func:`simulate`:
+    :attr:`trajectory` holds the samples of the chunks that finished (possibly none)."""
+
+    def __init__(self, trajectory: Trajectory) -> None:
+        super().__init__(f"interrupted at t = {trajectory.t[-1] if len(trajectory.t) else 0:g}")
+        self.trajectory = trajectory
+
+
 def simulate(
     plant: ControlAffinePlant,
     controller: IRLController,
@@ -347,13 +421,92 @@ def simulate(
     attack: Signal,
     disturbance: Signal,
     t_final: float,
+    chunk: int | None = None,
 ) -> tuple[ControllerState, Trajectory]:
-    """Run the closed loop from ``x0`` over ``[0, t_final]`` (``t_final/dt`` samples)."""
+    """Run the closed loop from ``x0`` over ``[0, t_final]`` (``t_final/dt`` samples).
+
+    The loop runs in compiled calls of ``chunk`` samples (default :func:`chunk_length`),
+    the carry handed on, so that Ctrl-C stops it between calls: then
+    :class:`SimulationInterrupted` carries the trajectory until there. The result is the
+    one of :func:`make_simulator`'s single scan, bit for bit.
+    """
     check_positive("t_final", t_final)
-    n_steps = round(t_final / controller.dt)
-    run = make_simulator(plant, controller, attack=attack, disturbance=disturbance, n_steps=n_steps)
-    final, recs = run(jnp.asarray(x0, dtype=jnp.float64), state0)
-    return final, to_trajectory(recs, controller.dt)
+    n_samples = round(t_final / controller.dt) + 1
+    size = chunk_length(n_samples) if chunk is None else min(int(chunk), n_samples)
+    if size < 1:
+        raise ValueError(f"chunk = {chunk}: must be >= 1")
+    run = make_chunk_simulator(
+        plant,
+        controller,
+        attack=attack,
+        disturbance=disturbance,
+        n_samples=n_samples,
+        chunk=size,
+    )
+    x = jnp.asarray(x0, dtype=jnp.float64)
+    state: Any = state0
+    parts: list[dict[str, np.ndarray]] = []
+    try:
+        with _deferred_signals() as deliver:
+            for start in range(0, n_samples, size):
+                x, state, recs = run(x, state, jnp.asarray(start, dtype=jnp.int64))
+                keep = min(size, n_samples - start)
+                parts.append({k: np.asarray(v)[:keep] for k, v in recs._asdict().items()})
+                deliver()
+    except KeyboardInterrupt:
+        raise SimulationInterrupted(_joined(parts, controller.dt)) from None
+    return state, _joined(parts, controller.dt)
+
+
+@contextlib.contextmanager
+def _deferred_signals() -> Iterator[Callable[[], None]]:
+    """Hold SIGINT (and SIGTERM where Python handles it, as ``ptirl`` does) while a compiled
+    call runs: a signal is handed to its handler at the next ``deliver()``, between calls,
+    where a ``KeyboardInterrupt`` can stop the loop cleanly (raised inside JAX's compiler or
+    runtime it can leave them in a bad state). Outside the main thread: no deferral."""
+    pending: list[int] = []
+    before: dict[int, Any] = {}
+
+    def hold(signum: int, frame: Any) -> None:
+        del frame
+        pending.append(signum)
+
+    def restore() -> None:
+        for signum, handler in before.items():
+            signal.signal(signum, handler)
+        before.clear()
+
+    def deliver() -> None:
+        while pending:
+            signum = pending.pop(0)
+            handler = before.get(signum)
+            if callable(handler):
+                handler(signum, None)  # default_int_handler raises KeyboardInterrupt
+
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            handler = signal.getsignal(sig)
+            if callable(handler):
+                before[sig] = handler
+                signal.signal(sig, hold)
+    except ValueError:  # not the main thread
+        restore()
+    try:
+        yield deliver
+    finally:
+        restore()
+        deliver_after = list(pending)
+        pending.clear()
+        for signum in deliver_after:
+            signal.raise_signal(signum)
+
+
+def _joined(parts: list[dict[str, np.ndarray]], dt: float) -> Trajectory:
+    if not parts:
+        return Trajectory(**{f.name: np.empty((0,)) for f in fields(Trajectory)})
+    joined: dict[str, Any] = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    recs = StepRecord(**joined)
+    return to_trajectory(recs, dt)
 
 
 def to_trajectory(recs: StepRecord, dt: float) -> Trajectory:

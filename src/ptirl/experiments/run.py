@@ -16,7 +16,10 @@ Failures, by when they happen:
   "failed"``, the reason (naming the stage's phase) and everything computed until then (the
   trajectory cut at the failure; empty when the compiled loop never returned);
 * Ctrl-C during the data protocol or the simulation: :class:`RunInterrupted` (a
-  ``KeyboardInterrupt``) whose ``partial`` is that result with ``status = "interrupted"``.
+  ``KeyboardInterrupt``) whose ``partial`` is that result with ``status = "interrupted"``;
+  the simulation runs in compiled calls of about a thousand samples
+  (:func:`ptirl.simulate.simulate`), so a stop there keeps the trajectory until the last
+  call that finished.
 """
 
 from __future__ import annotations
@@ -50,7 +53,7 @@ from ptirl.experiments.stages import WarmStart, deadline_term_acts, warm_start_k
 from ptirl.learner import IRLController, ReplayStack
 from ptirl.learner.critic import CriticLaw
 from ptirl.plants.base import ControlAffinePlant
-from ptirl.simulate import Trajectory, simulate
+from ptirl.simulate import SimulationInterrupted, Trajectory, simulate
 
 __all__ = [
     "PreparedScenario",
@@ -350,6 +353,8 @@ def run_prepared(
             disturbance=disturbance,
             t_final=sim.horizon,
         )
+    except SimulationInterrupted as stop:
+        raise RunInterrupted(interrupted_run(prep, stop.trajectory, res, w0, timings, t2)) from None
     except KeyboardInterrupt:
         raise RunInterrupted(
             stopped(
@@ -397,6 +402,69 @@ def run_prepared(
         reason,
         timings,
         assumptions=exogenous_assumptions(sc, attack, disturbance, traj),
+    )
+
+
+def interrupted_run(
+    prep: PreparedScenario,
+    traj: Trajectory,
+    res: DesignResult,
+    w0: np.ndarray,
+    timings: dict[str, float],
+    t_start: float,
+) -> RunResult:
+    """The ``status = "interrupted"`` result of a simulation stopped between its compiled
+    calls: the trajectory until the stop (cut further at a failure in it, as a complete run
+    would be), its metrics measured as far as it went."""
+    sc = prep.scenario
+    sim = sc.simulation
+    timings = {**timings, "simulate": time.perf_counter() - t_start}
+    if not len(traj.t):
+        traj = empty_trajectory(prep.plant, prep.basis.size)
+    _, failure, traj = check_trajectory(traj, sim.omega_radius) if len(traj.t) else ("", None, traj)
+    until = f"t = {traj.t[-1]:.4g} s of {sim.horizon:g} s" if len(traj.t) else "t = 0"
+    reason = (
+        f"interrupted (Ctrl-C) during the simulation at {until}: the trajectory until then "
+        "is kept" + (f"; before the stop, {failure}" if failure else "")
+    )
+    smin, cond = prep.stack_sigma
+    metrics: dict[str, Any] = {
+        "data_collection_time": prep.data_time,
+        "sigma_min": smin,
+        "cond": cond,
+        "stopped_during": "the simulation",
+    }
+    if len(traj.t):
+        metrics.update(
+            compute_metrics(
+                traj,
+                res,
+                sim.r_x,
+                sc.design.sigma_req,
+                bank=sc.learner.data == "bank",
+                stack_sigma=(smin, cond),
+                u_bar=np.asarray(sc.game.u_bar),
+                complete=False,
+            )
+        )
+        metrics["stopped_during"] = "the simulation"
+        metrics["entry_time"] = None  # not known: the run did not reach its end
+    else:
+        none = np.empty(0)
+        metrics["deadline_verdict"] = deadline_verdict(none, none, sim.r_x, res.T_p, complete=False)
+    return RunResult(
+        sc,
+        res,
+        prep.basis.labels,
+        w0,
+        traj,
+        metrics,
+        "interrupted",
+        reason,
+        timings,
+        assumptions=exogenous_assumptions(
+            sc, prep.attack, prep.disturbance, traj if len(traj.t) else None
+        ),
     )
 
 
