@@ -61,6 +61,95 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
+def _number(value: Any) -> float | None:
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
+
+
+def _run_lines(summary: dict[str, Any], metrics: dict[str, Any], *, complete: bool) -> list[str]:
+    """A run's key numbers: its deadline verdict, then the metrics, with null (and why) for
+    what the run never reached."""
+    deadline = _number(metrics.get("deadline"))
+    until = _number(metrics.get("simulated_until"))
+    if until is None:
+        until = _number((summary.get("trajectory") or {}).get("simulated_until"))
+    reached = deadline is not None and until is not None and deadline <= until + 1e-9
+    lines = []
+    verdict = metrics.get("deadline_verdict")
+    if isinstance(verdict, dict) and "verdict" in verdict:
+        from ptirl.experiments.metrics import describe_verdict
+
+        try:
+            lines.append(f"verdict     {describe_verdict(verdict)}")
+        except (KeyError, TypeError, ValueError):
+            lines.append(f"verdict     deadline {verdict.get('verdict')}")
+    elif deadline is not None and not reached:
+        lines.append(f"verdict     deadline T_p = {deadline:g} s: not reached")
+    why = {
+        "state_norm_at_deadline": "T_p not reached",
+        "entry_time": "never entered r_x" if complete else "not known: the run stopped",
+    }
+    shown = [k for k in SHOWN_METRICS if k in metrics]
+    if shown:
+        lines.append("metrics")
+    for k in shown:
+        value = metrics[k]
+        if k == "state_norm_at_deadline" and not reached:
+            value = None  # a run stopped before T_p (older files held ‖x‖ at the stop)
+        if k == "entry_time" and not complete:
+            value = None
+        text = _fmt(value) if value is not None else f"null ({why.get(k, 'not reached')})"
+        lines.append(f"  {k:24s} {text}")
+    return lines
+
+
+def _sweep_lines(summary: dict[str, Any]) -> list[str]:
+    """A sweep's key numbers: runs done, and compliance per method and deadline (over all
+    radii), then the minimum deadlines found."""
+    lines = [
+        f"sweep       {summary.get('runs_done', '?')} of {summary.get('runs_planned', '?')} "
+        "runs done" + (" (interrupted)" if summary.get("interrupted") else "")
+    ]
+    rows = [r for r in summary["statistics"] if isinstance(r, dict) and r.get("radius") is None]
+    if rows:
+        lines.append(
+            f"  {'method':14s} {'u_bar x':>7s} {'T_p':>7s} {'runs':>5s} {'failed':>6s} "
+            f"{'meets T_p':>9s} {'in at T_p':>9s} {'entry/T_p median':>16s}"
+        )
+    for r in rows:
+        median = (r.get("entry_over_deadline") or {}).get("median")
+        lines.append(
+            f"  {r.get('method')!s:14s} {_fmt(r.get('u_bar_scale')):>7s} "
+            f"{_fmt(r.get('deadline')):>7s} {_fmt(r.get('n_runs')):>5s} "
+            f"{_fmt(r.get('n_failed')):>6s} {_fmt(r.get('fraction_meets_deadline')):>9s} "
+            f"{_fmt(r.get('fraction_inside_at_deadline')):>9s} "
+            f"{_fmt(median) if median is not None else 'null':>16s}"
+        )
+    for r in summary.get("min_deadline") or []:
+        if isinstance(r, dict):
+            found = r.get("deadline_min")
+            lines.append(
+                f"  minimum deadline ({r.get('method')}, radius {_fmt(r.get('radius'))}): "
+                f"{_fmt(found) if found is not None else 'none found'} ({r.get('verdict')})"
+            )
+    return lines
+
+
+def _warmstart_lines(record: dict[str, Any]) -> list[str]:
+    """A warm start's key numbers: whether its App. B certificate holds and which checks
+    failed."""
+    summary = record.get("summary") or {}
+    if not isinstance(summary, dict):
+        return []
+    holds = summary.get("certificate_holds")
+    state = "holds" if holds is True else "does NOT hold" if holds is False else "unknown"
+    lines = [f"certificate App. B {state} on ‖x‖ <= {_fmt(record.get('omega_radius'))}"]
+    lines.extend(f"  failed: {f}" for f in summary.get("certificate_failures") or [])
+    for key in ("heldout_state_relative_error", "weight_fit_relative_residual"):
+        if key in summary:
+            lines.append(f"  {key:32s} {_fmt(summary[key])}")
+    return lines
+
+
 def _run_show(args: argparse.Namespace) -> int:
     from ptirl.results import verify_results
 
@@ -91,13 +180,16 @@ def _run_show(args: argparse.Namespace) -> int:
     summary = _read_json(directory / "summary.json")
     if summary is not None:
         metrics = summary.get("metrics") or {}
-        shown = [k for k in SHOWN_METRICS if k in metrics]
-        if shown:
-            lines.append("metrics")
-            lines.extend(f"  {k:24s} {_fmt(metrics[k])}" for k in shown)
+        if isinstance(metrics, dict) and metrics:
+            lines.extend(_run_lines(summary, metrics, complete=status == "complete"))
         for key, entry in (summary.get("assumptions") or {}).items():
             if isinstance(entry, dict):
                 lines.append(f"assumption  {key}: {entry.get('status')} ({entry.get('message')})")
+        if isinstance(summary.get("statistics"), list):
+            lines.extend(_sweep_lines(summary))
+    warmstart = _read_json(directory / "warmstart.json")
+    if warmstart is not None:
+        lines.extend(_warmstart_lines(warmstart))
     design = _read_json(directory / "design.json")
     if design is not None:
         lines.append("design")
