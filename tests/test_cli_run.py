@@ -128,8 +128,10 @@ def test_bad_scenarios_exit_2_with_one_line(
 
 def test_run_that_fails_part_way_saves_what_it_computed(tmp_path: Path) -> None:
     # W = 0 is not admissible for this plant (it is open-loop unstable): the state leaves Ω.
+    # Online data: no bank, so no check of the start refuses it before the run.
     text = (
         SMALL.replace("initial_weights = [0.3, 0.0, 1.5]", 'initial_weights = "zero"')
+        .replace("[learner]", '[learner]\ndata = "online"')
         .replace("omega_radius = 10.0", "omega_radius = 0.8")
         .replace("probe_amplitude = 0.003", "probe_amplitude = 0.0")
         .replace("[learner]", "[learner]\nlearn_from = 0.9")
@@ -180,7 +182,7 @@ def test_user_plant_returning_nan_fails_with_reason(user_module: str, tmp_path: 
         .replace("x0 = [0.5, -0.5]", "x0 = [0.0, 0.75]")
         .replace("initial_weights = [0.3, 0.0, 1.5]", 'initial_weights = "zero"')
         .replace("windows = 60\nradius = 1.0", "windows = 60\nradius = 0.5")
-        .replace("[learner]", "[learner]\nlearn_from = 0.99")
+        .replace("[learner]", '[learner]\ndata = "online"\nlearn_from = 0.99')
     )
     out = tmp_path / "o"
     code = main(["run", str(_write(tmp_path, text)), "--out", str(out), "--no-figures"])

@@ -22,7 +22,16 @@ def _names(sc: Scenario, **kwargs: Any) -> list[str]:
 @pytest.mark.parametrize(
     ("learner", "expected"),
     [
-        ({}, ["InitialWeights", "QuadraticPIWarmStart", "PolicyIteration", "Bank"]),
+        (
+            {},
+            [
+                "InitialWeights",
+                "AdmissibleStart",
+                "QuadraticPIWarmStart",
+                "PolicyIteration",
+                "Bank",
+            ],
+        ),
         (
             {"warm_start": {"kind": "koopman"}, "policy_iterations": 0},
             ["InitialWeights", "KoopmanWarmStart", "Bank"],
@@ -33,7 +42,14 @@ def _names(sc: Scenario, **kwargs: Any) -> list[str]:
                 "search": {"kind": "finite-difference", "iterations": 3},
                 "sigma_min_source": "stack",
             },
-            ["InitialWeights", "PolicyIteration", "PolicySearch", "Bank", "SigmaFromStack"],
+            [
+                "InitialWeights",
+                "AdmissibleStart",
+                "PolicyIteration",
+                "PolicySearch",
+                "Bank",
+                "SigmaFromStack",
+            ],
         ),
         ({"data": "online"}, ["InitialWeights"]),
     ],

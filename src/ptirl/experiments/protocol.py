@@ -73,9 +73,10 @@ def _bank_program(
         n_steps=frozen.window_steps,
     )
 
-    def windows(x0s: jnp.ndarray, state0: Any) -> tuple[jnp.ndarray, jnp.ndarray]:
+    def windows(x0s: jnp.ndarray, state0: Any) -> tuple[jnp.ndarray, ...]:
         recs = jax.vmap(lambda x0: run(x0, state0)[1])(x0s)
-        return recs.omega[:, -1], recs.target[:, -1]
+        norm = jnp.linalg.norm(recs.x, axis=-1)
+        return recs.omega[:, -1], recs.target[:, -1], norm[:, -1], jnp.max(norm, axis=1)
 
     program = jax.jit(windows)
     with _BANKS_LOCK:
@@ -98,9 +99,62 @@ def collect_bank(
     is compiled once per ``(plant, controller)`` and bank size; ``weights`` and ``x0s``
     are its arguments.
     """
+    omega, target, _, _ = bank_windows(plant, controller, weights, x0s)
+    return omega, target
+
+
+def bank_windows(
+    plant: ControlAffinePlant,
+    controller: IRLController,
+    weights: jnp.ndarray,
+    x0s: np.ndarray,
+) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """:func:`collect_bank` with, per window, ``‖x(T)‖`` and the largest ``‖x(t)‖`` on
+    ``[0, T]``: ``(ω, c, end_norm, peak_norm)`` (the same program, ω and c the same)."""
     frozen, program = _bank_program(plant, controller)
     state0 = frozen.init(weights, k=1)
     return program(jnp.asarray(x0s, dtype=jnp.float64), state0)
+
+
+#: A start policy is refused when any window leaves Ω, or when the median window ends with
+#: ``‖x(T)‖`` above this factor times ``‖x(0)‖``: most windows grow, as under an unstable
+#: loop (the paper's damping start: median 0.89, largest 1.04, on its 600 windows of 0.05 s).
+GROWTH_LIMIT = 1.0
+
+
+def admissibility(
+    plant: ControlAffinePlant,
+    controller: IRLController,
+    weights: jnp.ndarray,
+    x0s: np.ndarray,
+    omega_radius: float,
+) -> str | None:
+    """Whether ``weights`` is an admissible (stabilising) start, judged on windows from
+    ``x0s``: ``None`` when it is, else what failed (a window left Ω, or the median window
+    grew by more than :data:`GROWTH_LIMIT`). The windows run without the probing signal
+    (which would dominate the growth of windows from small states)."""
+    quiet = replace(controller, probe=None)
+    _, _, end_norm, peak_norm = bank_windows(plant, quiet, weights, x0s)
+    start = np.linalg.norm(np.asarray(x0s), axis=1)
+    end, peak = np.asarray(end_norm), np.asarray(peak_norm)
+    # Non-finite windows are the plant's fault, named by the bank itself: not judged here.
+    finite = np.isfinite(end) & np.isfinite(peak)
+    start, end, peak = start[finite], end[finite], peak[finite]
+    if not start.size:
+        return None
+    left = peak > omega_radius
+    if np.any(left):
+        return (
+            f"{int(np.sum(left))} of {len(start)} windows of length T left Ω (‖x‖ > "
+            f"{omega_radius:g}) under the initial policy"
+        )
+    growth = float(np.median(end / np.maximum(start, 1e-300)))
+    if not growth <= GROWTH_LIMIT:
+        return (
+            f"under the initial policy the median window grows ‖x‖ by a factor {growth:.3g} "
+            f"> {GROWTH_LIMIT:g} in T"
+        )
+    return None
 
 
 #: Implicit steps a critic fit may take. The slowest fit measured on the paper's protocols,

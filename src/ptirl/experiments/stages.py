@@ -41,6 +41,7 @@ from ptirl.experiments.build import (
     scenario_controller,
 )
 from ptirl.experiments.protocol import (
+    admissibility,
     build_stack,
     closed_loop_costs,
     collect_bank,
@@ -69,6 +70,7 @@ from ptirl.plants.base import ControlAffinePlant
 
 __all__ = [
     "WARM_START_INDEPENDENT",
+    "AdmissibleStart",
     "Bank",
     "Context",
     "InitialWeights",
@@ -304,6 +306,43 @@ class InitialWeights(Stage):
     def run(self, ctx: Context) -> Context:
         """The context after this step (see the class docstring)."""
         return replace(ctx, weights=jnp.asarray(ctx.built.weights))
+
+
+#: Seed of the initial states of :class:`AdmissibleStart`'s windows: a generator of its own,
+#: so that the scenario's generator (and every bank after) is as without the check.
+ADMISSIBILITY_SEED = 0
+
+
+@dataclass(frozen=True)
+class AdmissibleStart(Stage):
+    """Policy iteration needs a stabilising start: one bank's worth of windows under the
+    initial weights (states drawn by a generator of their own, in the first bank's ball);
+    :class:`ScenarioError` naming ``learner.initial_weights`` when a window leaves Ω or
+    most windows grow (:func:`ptirl.experiments.protocol.admissibility`)."""
+
+    radius: float
+    phase: ClassVar[str] = "the data bank"  # its windows are the first bank's kind
+
+    def run(self, ctx: Context) -> Context:
+        """The context, unchanged (see the class docstring)."""
+        sc, plant = ctx.scenario, ctx.built.plant
+        x0s = sample_ball(
+            sc.learner.bank.windows,
+            plant.n_state,
+            self.radius,
+            np.random.default_rng(ADMISSIBILITY_SEED),
+        )
+        failed = admissibility(
+            plant, ctx.bank_controller, ctx.weights, x0s, sc.simulation.omega_radius
+        )
+        if failed is not None:
+            iw = sc.learner.initial_weights
+            raise ScenarioError(
+                f"learner.initial_weights = {iw!r} is not a stabilising start: {failed}; "
+                'use initial_weights = "damping", a list of stabilising weights, or a warm '
+                'start (learner.warm_start.kind = "koopman")'
+            )
+        return ctx
 
 
 @dataclass(frozen=True)
@@ -668,6 +707,9 @@ def stages_for(
     stages: list[Stage] = [InitialWeights()]
     if lrn.data != "bank":
         return tuple(stages)
+    if not isinstance(lrn.warm_start, KoopmanSpec):  # the first bank is under W0
+        first = lrn.warm_start if isinstance(lrn.warm_start, QuadraticPISpec) else lrn.bank
+        stages.append(AdmissibleStart(first.radius))
     if isinstance(lrn.warm_start, QuadraticPISpec):
         stages.append(QuadraticPIWarmStart(lrn.warm_start, reuse=warm_start))
     elif isinstance(lrn.warm_start, KoopmanSpec):
