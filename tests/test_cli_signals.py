@@ -109,3 +109,4 @@ def test_ctrl_c_during_the_simulation_keeps_the_partial_trajectory(tmp_path: Pat
     assert summary["trajectory"]["simulated_until"] == arrays["t"][-1] < 200.0
     assert summary["metrics"]["simulated_until"] == arrays["t"][-1]
     assert summary["metrics"]["deadline_verdict"]["verdict"] != "met"
+    assert "entry_time               null (not reached)" in err

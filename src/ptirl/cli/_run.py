@@ -181,7 +181,7 @@ def _run_run(args: argparse.Namespace) -> int:
         "cond",
     ):
         if key in m:
-            print(f"  {key:24s} {m[key]}")
+            print(f"  {key:24s} {'null (not reached)' if m[key] is None else m[key]}")
     print(f"results in {out}")
     for key in result.violated_assumptions:
         check = result.assumptions[key]
