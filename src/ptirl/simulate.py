@@ -444,7 +444,9 @@ def simulate(
         chunk=size,
     )
     x = jnp.asarray(x0, dtype=jnp.float64)
-    state: Any = state0
+    # The carry as the calls return it (no weakly typed leaves), so that the second call
+    # finds the first one's compilation instead of compiling again.
+    state: Any = jax.tree.map(lambda a: jnp.array(a, dtype=jnp.asarray(a).dtype), state0)
     parts: list[dict[str, np.ndarray]] = []
     try:
         with _deferred_signals() as deliver:
