@@ -324,7 +324,8 @@ class AdmissibleStart(Stage):
     phase: ClassVar[str] = "the data bank"  # its windows are the first bank's kind
 
     def run(self, ctx: Context) -> Context:
-        """The context, unchanged (see the class docstring)."""
+        """The context with the check's plant time charged (its windows are experiments
+        like a bank's); weights, stack and generator unchanged."""
         sc, plant = ctx.scenario, ctx.built.plant
         x0s = sample_ball(
             sc.learner.bank.windows,
@@ -342,7 +343,7 @@ class AdmissibleStart(Stage):
                 'use initial_weights = "damping", a list of stabilising weights, or a warm '
                 'start (learner.warm_start.kind = "koopman")'
             )
-        return ctx
+        return replace(ctx, data_time=ctx.data_time + len(x0s) * sc.design.window)
 
 
 @dataclass(frozen=True)
