@@ -312,10 +312,6 @@ def build_scenario(sc: Scenario) -> Built:
         raise ScenarioError("; ".join(problems))
     attempt(lambda: check_x0(sc, plant))
     basis = attempt(lambda: build_basis(sc, plant.n_state))
-    if basis is not None and basis.size != sc.design.n_basis:
-        problems.append(
-            f"design.n_basis = {sc.design.n_basis} but the basis built has {basis.size} functions"
-        )
     res = attempt(lambda: design_for(sc.design, n_basis=basis.size)) if basis is not None else None
     shape_problems = game_shape_problems(sc, plant)
     problems.extend(shape_problems)
