@@ -479,7 +479,7 @@ def test_cli_sweep_rejects_bad_input(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 
 def test_method_flags_with_one_law_twice_get_distinct_labels() -> None:
-    from ptirl.experiments.sweep import method_tables
+    from ptirl.experiments.sweep_methods import method_tables
 
     tables = method_tables(["predefined_time", "gradient:100", "gradient:1000"])
     spec = load_sweep("paper-tp2.2", {"methods": tables})

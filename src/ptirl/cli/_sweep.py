@@ -87,7 +87,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 def _overrides(args: argparse.Namespace, omega_radius: float = 4.0) -> dict[str, Any]:
     """The sweep fields the flags set; ``--quick``'s radii scaled down to an Ω
     (``omega_radius``) smaller than the paper's (radius 4), like the default radii."""
-    from ptirl.experiments.sweep import method_tables
+    from ptirl.experiments.sweep_methods import method_tables
 
     quick = args.quick
     out: dict[str, Any] = {

@@ -124,8 +124,6 @@ __all__ = [
     "data_protocol",
     "draw_runs",
     "load_sweep",
-    "method_tables",
-    "parse_method",
     "run_sweep",
     "sample_initial_states",
     "sample_signal_params",
@@ -988,28 +986,3 @@ def _concat(tables: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     if not tables:
         return {}
     return {k: np.concatenate([t[k] for t in tables]) for k in tables[0]}
-
-
-def parse_method(text: str) -> dict[str, Any]:
-    """``"LAW"`` or ``"LAW:GAIN"`` → a ``MethodSpec`` table (validated by the sweep)."""
-    law, sep, gain = text.partition(":")
-    out: dict[str, Any] = {"law": law.strip()}
-    if sep:
-        try:
-            out["gain"] = float(gain)
-        except ValueError:
-            raise ValueError(
-                f"--method {text!r}: the gain after ':' must be a number, e.g. fixed_time:1000"
-            ) from None
-    return out
-
-
-def method_tables(texts: list[str]) -> list[dict[str, Any]]:
-    """``ptirl sweep --method`` values → ``MethodSpec`` tables; a law given more than once (with
-    different gains) is labelled by its text, e.g. ``gradient:100``, so labels differ."""
-    tables = [parse_method(t) for t in texts]
-    laws = [t["law"] for t in tables]
-    for text, table in zip(texts, tables, strict=True):
-        if laws.count(table["law"]) > 1:
-            table["name"] = text.strip()
-    return tables
