@@ -607,7 +607,10 @@ def test_feasibility_figure_keeps_infeasible_marks_of_each_u_bar_apart() -> None
 @pytest.mark.parametrize(
     ("learner", "key"),
     [
-        ({"search": {"kind": "finite-difference", "iterations": 2}}, "learner.search.until"),
+        (
+            {"search": {"kind": "finite-difference", "iterations": 2, "until": 1.0}},
+            "learner.search.until",
+        ),
         (
             {"warm_start": {"kind": "koopman", "proceed_without_certificate": True}},
             "learner.warm_start.policy_until",
@@ -664,3 +667,47 @@ def test_sweep_runs_the_policy_search_handed_to_the_critic_at_t0(small: Scenario
     np.testing.assert_array_equal(bank.target0, np.asarray(prep.stack.target))
     assert bank.data_time == prep.data_time
     assert bank.weights0.tolist() != R.build_scenario(sc).weights.tolist()  # the search moved
+
+
+def test_sweep_carries_a_searched_policy_acting_the_whole_run(small: Scenario) -> None:
+    """The search with ``until`` unset: the batched loop applies the searched weights for the
+    whole run while the critic learns, so the per-deadline sweep's nominal run is
+    ``ptirl run``'s."""
+    sc = updated(
+        small,
+        {
+            "learner": {
+                "search": {
+                    "kind": "finite-difference",
+                    "iterations": 2,
+                    "starts": 2,
+                    "horizon": 0.5,
+                    "dt": 0.01,
+                }
+            }
+        },
+    )
+    spec = SweepSpec(
+        scenario=sc,
+        n_runs=1,
+        protocol="per-deadline",
+        initial_states=InitialStateSpec(sampling="list", points=[list(sc.simulation.x0)]),
+    )
+    sweep = run_sweep(spec).run_rows()[0]
+    ref = R.run_scenario(sc).metrics
+    for key in ("state_norm_at_deadline", "max_abs_u", "final_state_norm"):
+        assert sweep[key] == pytest.approx(ref[key], rel=RTOL)
+    # and the searched policy is what acted: without it the run differs
+    plain = R.run_scenario(updated(sc, {"learner": {"search": {"until": 0.0}}})).metrics
+    assert plain["final_state_norm"] != pytest.approx(ref["final_state_norm"], rel=1e-6)
+
+
+def test_balls_sampling_is_uniform_in_the_ball() -> None:
+    spec = InitialStateSpec(sampling="balls", radii=[2.0])
+    x0s, labels = sample_initial_states(spec, 4000, 4, 4.0, np.random.default_rng(0))
+    r = np.linalg.norm(x0s, axis=1)
+    assert np.all(r <= 2.0)
+    assert np.all(labels == 2.0)
+    # P(‖x‖ <= r) = (r/2)^4 in the 4-ball
+    for q in (0.5, 1.0, 1.5):
+        assert np.mean(r <= q) == pytest.approx((q / 2.0) ** 4, abs=0.03)

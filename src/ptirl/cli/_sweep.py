@@ -32,7 +32,19 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("scenario", help="built-in scenario name or path to a scenario TOML file")
     p.add_argument("--out", metavar="DIR", default=None, help="results directory")
     p.add_argument("--n-runs", type=int, default=None, help="runs per method and deadline")
-    p.add_argument("--radii", type=float, nargs="+", default=None, help="‖x0‖ shells")
+    p.add_argument("--radii", type=float, nargs="+", default=None, help="‖x0‖ shells (or balls)")
+    p.add_argument(
+        "--balls",
+        action="store_true",
+        help="initial states uniform in the balls ‖x0‖ <= r of the radii, not on their spheres",
+    )
+    p.add_argument(
+        "--horizon",
+        type=float,
+        default=None,
+        help="simulated time of every run [s] (a run meets T_p when it stays in r_x from T_p "
+        "to here) [the scenario's]",
+    )
     p.add_argument("--deadlines", type=float, nargs="+", default=None, help="T_p values [s]")
     p.add_argument("--chunk-size", type=int, default=None, help="runs per compiled call")
     p.add_argument("--seed", type=int, default=None, help="seed of every draw")
@@ -98,12 +110,16 @@ def _overrides(args: argparse.Namespace, omega_radius: float = 4.0) -> dict[str,
         "protocol": args.protocol,
         "keep_trajectories": True if args.trajectories else None,
         "methods": method_tables(args.methods) if args.methods else None,
+        "horizon": args.horizon,
     }
     scale = min(1.0, omega_radius / 4.0)
     quick_radii = [r * scale for r in QUICK_RADII] if scale != 1.0 else QUICK_RADII
     radii = args.radii or (quick_radii if quick else None)
+    sampling = "balls" if args.balls else "shells"
     if radii:
-        out["initial_states"] = {"sampling": "shells", "radii": radii}
+        out["initial_states"] = {"sampling": sampling, "radii": radii}
+    elif args.balls:
+        out["initial_states"] = {"sampling": sampling}
     md: dict[str, Any] = {}
     if args.fraction is not None:
         md["fraction"] = args.fraction

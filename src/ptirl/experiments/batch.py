@@ -23,6 +23,7 @@ freezes a run at its last good sample once it fails.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
@@ -172,6 +173,11 @@ class SimulatorConfig(BaseModel):
     attack: Literal["params", "zero", "static"] = "params"
     disturbance: Literal["params", "zero", "static"] = "params"
     keep_trajectories: bool = False
+    frozen_policy: bool = Field(
+        False,
+        description="the critic policy of the data's initial weights acts for the whole run "
+        "while the critic learns alongside (a searched policy: learner.search with until unset)",
+    )
 
 
 class BatchSimulator:
@@ -225,6 +231,13 @@ class BatchSimulator:
             stack=data.omega if keep_stack else None,
         )
         ctrl = replace(tmpl, game=game, critic=critic)
+        if cfg.frozen_policy:  # the searched weights act; the critic learns alongside
+            learned, applied = ctrl.policy, data.weights0
+            ctrl = replace(
+                ctrl,
+                initial_policy=lambda x: learned(applied, x)[0],
+                initial_policy_until=math.inf,
+            )
         attack = self._signal("attack", run.attack, plant.n_input)
         disturbance = self._signal("disturbance", run.disturbance, plant.n_disturbance)
         stack = ReplayStack(data.omega, data.target0 + run.lambda_x * data.target1, data.filled)

@@ -78,6 +78,8 @@ __all__ = [
     "initial_weights",
     "probe_pre_activation",
     "scenario_controller",
+    "sliding_cones",
+    "sliding_slope",
 ]
 
 _PLANTS: dict[str, Callable[..., ControlAffinePlant]] = {
@@ -252,8 +254,39 @@ def build_basis(sc: Scenario, n_state: int) -> Basis:
         except ValueError as exc:
             raise ScenarioError(f"basis.norm_powers = {b.norm_powers}: {exc}") from None
         basis = ConcatBasis(basis, norms)
+    if b.sliding_factors:
+        basis = ConcatBasis(basis, sliding_cones(sc, n_state))
     check_vanishes_at_origin(basis)
     return basis
+
+
+def sliding_slope(sc: Scenario) -> float:
+    """``c = ln(R/r_x)/T_X`` (``R = learner.bank.radius``): the rate at which a state on the
+    surface ``v + c q = 0`` shrinks from ``R`` to ``r_x`` within the deadline's state phase."""
+    R, r_x = sc.learner.bank.radius, sc.simulation.r_x
+    if r_x >= R:
+        raise ScenarioError(
+            f"basis.sliding_factors needs learner.bank.radius = {R:g} > simulation.r_x = {r_x:g}"
+        )
+    return math.log(R / r_x) / design_for(sc.design).T_X
+
+
+def sliding_cones(sc: Scenario, n_state: int) -> Basis:
+    """The cones ``√(s_i² + ε²) − ε`` of ``s_i = v_i + factor·c·q_i`` for each factor of
+    ``basis.sliding_factors`` (``x = (q, v)``), as a :class:`PowerBasis` with ``D = c_i c_iᵀ``."""
+    b = sc.basis
+    if n_state % 2:
+        raise ScenarioError(
+            f"basis.sliding_factors needs a state (q, v) of even size; the plant has {n_state}"
+        )
+    half, slope = n_state // 2, sliding_slope(sc)
+    mats = []
+    for factor in b.sliding_factors:
+        for i in range(half):
+            c = np.zeros(n_state)
+            c[i], c[half + i] = factor * slope, 1.0
+            mats.append(np.outer(c, c))
+    return PowerBasis(tuple(mats), powers=(1.0,), eps=b.norm_eps, prefix="s")
 
 
 @dataclass(frozen=True)

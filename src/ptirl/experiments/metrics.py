@@ -137,6 +137,22 @@ def _assumption(
     }
 
 
+def assumed_bound(sc: Scenario, key: str) -> tuple[float | None, str | None]:
+    """``(ā or d̄, where it comes from)`` for ``key`` = ``"attack_bound"`` or
+    ``"disturbance_bound"``: ``signals.<key>``, else the paper signal's bound for ``"paper"``,
+    0 for ``"zero"``, and ``(None, None)`` for a user's signal with no declared bound."""
+    assumed = getattr(sc.signals, key)
+    if assumed is not None:
+        return float(assumed), f"signals.{key}"
+    kind = getattr(sc.signals, key.removesuffix("_bound"))
+    if kind == "paper":
+        paper = PaperAttack if key == "attack_bound" else PaperDisturbance
+        return float(paper().bound), "the paper signal's bound"
+    if kind == "zero":
+        return 0.0, "the zero signal"
+    return None, None
+
+
 def exogenous_assumptions(
     sc: Scenario, attack: Any, disturbance: Any, traj: Trajectory | None
 ) -> dict[str, Any]:
@@ -149,29 +165,17 @@ def exogenous_assumptions(
     signal whose bound is unset (only a bound the user declares is checked; the paper's
     3.84 / 0.977 apply to the paper signals alone, 0 to ``"zero"``).
     """
-    spec = sc.signals
     out = {}
-    for key, assumed, paper, signal, values in (
-        ("attack_bound", spec.attack_bound, PaperAttack, attack, None if traj is None else traj.a),
-        (
-            "disturbance_bound",
-            spec.disturbance_bound,
-            PaperDisturbance,
-            disturbance,
-            None if traj is None else traj.d,
-        ),
+    for key, signal, values in (
+        ("attack_bound", attack, None if traj is None else traj.a),
+        ("disturbance_bound", disturbance, None if traj is None else traj.d),
     ):
-        source = f"signals.{key}"
-        kind = getattr(spec, key.removesuffix("_bound"))
-        if assumed is None and kind == "paper":
-            assumed, source = paper().bound, "the paper signal's bound"
-        elif assumed is None and kind == "zero":
-            assumed, source = 0.0, "the zero signal"
-        if assumed is None:
+        assumed, source = assumed_bound(sc, key)
+        if assumed is None or source is None:
             # A user's signal is checked only against the bound the user declares.
             out[key] = _undeclared(f"signals.{key}", signal, values)
             continue
-        out[key] = _assumption(f"signals.{key}", float(assumed), source, signal, values)
+        out[key] = _assumption(f"signals.{key}", assumed, source, signal, values)
     return out
 
 

@@ -295,6 +295,16 @@ def closed_loop_program(
     RK4 at ``dt`` with the input held per step, under the given attack and disturbance; the
     cost is the game's ``Q(x) + U(u)`` by the rectangle rule. Differentiable in ``W``.
     """
+    n_steps, loop = signal_loop_program(plant, basis, game, horizon, dt)
+    return n_steps, lambda w, x0: loop(w, x0, attack, disturbance)
+
+
+def signal_loop_program(
+    plant: ControlAffinePlant, basis: Any, game: Game, horizon: float, dt: float
+) -> tuple[int, Callable[..., tuple[jax.Array, jax.Array, jax.Array]]]:
+    """:func:`closed_loop_program` with the signals as arguments:
+    ``closed_loop(W, x0, attack, disturbance)``, so that each run of a batch can have its
+    own (e.g. :func:`ptirl.experiments.batch.multisine` of traced parameters)."""
     check_positive("horizon", horizon)
     check_positive("dt", dt)
     if basis.n_state != plant.n_state:
@@ -310,7 +320,12 @@ def closed_loop_program(
     def record(s: Sample) -> tuple[jax.Array, jax.Array, jax.Array]:
         return s.x_next, s.u, s.out
 
-    def loop(w: jax.Array, x0: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    def loop(
+        w: jax.Array,
+        x0: jax.Array,
+        attack: Callable[[Any], jax.Array],
+        disturbance: Callable[[Any], jax.Array],
+    ) -> tuple[jax.Array, jax.Array, jax.Array]:
         def law(state: Any, t: jax.Array, x: jax.Array, inp: Any) -> tuple[Any, jax.Array, Any]:
             # the running cost with the input, before the step (the order of a gradient's sums)
             u = policy(w, x)

@@ -209,6 +209,14 @@ class BasisSpec(BaseModel):
         "(PowerBasis with D = I); default none",
     )
     norm_eps: PosFloat = Field(0.03, description="smoothing ε of norm_powers [state units]")
+    sliding_factors: list[PosFloat] = Field(
+        [],
+        max_length=8,
+        description="extra cones √(s_i² + ε²) − ε of the sliding variables s_i = v_i + c q_i "
+        "(state = (q, v), halves), c = factor · ln(R/r_x)/T_X with R = learner.bank.radius and "
+        "T_X the deadline's state phase: a switching surface that reaches r_x from R within "
+        "T_X; one pair of cones per factor (e.g. [1.0, 2.0]); ε = norm_eps; default none",
+    )
 
 
 class NoWarmStartSpec(BaseModel):
@@ -312,8 +320,75 @@ class FiniteDifferenceSpec(BaseModel):
     )
 
 
-#: ``[learner.search]``: the measured-cost policy search, by ``kind``.
-SearchSpec = Annotated[NoSearchSpec | FiniteDifferenceSpec, Field(discriminator="kind")]
+class ModelBasedSpec(BaseModel):
+    """``kind = "model-based"``: a drift model fitted from measured windows (integral form,
+    known g), the critic's policy class optimised on it for the deadline over random starts,
+    attacks and disturbances within their bounds, measured on the plant, for ``rounds``
+    rounds (ptirl.experiments.model_based; beyond the paper). The found policy then acts
+    (see ``until``) while the online critic learns alongside."""
+
+    model_config = _CFG
+    kind: Literal["model-based"] = Field(
+        "model-based", description="model-based policy optimisation for the deadline"
+    )
+    rounds: Annotated[int, Field(ge=1, le=20)] = Field(
+        2, description="fit → optimise → measure rounds, in [1, 20]"
+    )
+    iterations: Annotated[int, Field(ge=1, le=5000)] = Field(
+        300, description="Adam iterations per round, in [1, 5000]"
+    )
+    step: PosFloat = Field(0.05, description="Adam's step [weight units]")
+    starts: Annotated[int, Field(ge=1, le=4096)] = Field(
+        64,
+        description="training draws on the model: starts uniform in the ball of "
+        "learner.bank.radius, each with a random attack and disturbance within the bounds of "
+        "the scenario's signals; in [1, 4096]",
+    )
+    tail: PosFloat = Field(
+        2.0,
+        description="the objective runs to T_p + tail; the deadline term covers "
+        "[T_p, T_p + tail] [s]",
+    )
+    deadline_weight: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
+        10.0,
+        description="weight β of the deadline term β ∫_{T_p}^{T_p+tail} log(1 + ‖x‖²/r_x²) dt "
+        "added to the game's cost ∫ Q + U; finite, >= 0",
+    )
+    dt: PosFloat = Field(0.004, description="RK4 step of the model and of the experiments [s]")
+    model_degrees: list[Annotated[int, Field(ge=1, le=7)]] = Field(
+        [1, 2, 3, 4, 5],
+        min_length=1,
+        description="total degrees of the polynomial features of the drift model f̂, each in [1, 7]",
+    )
+    ridge: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
+        1e-8, description="relative ridge of the model fit, >= 0"
+    )
+    excitation_trajectories: Annotated[int, Field(ge=1, le=1000)] = Field(
+        16, description="open-loop multi-sine experiments of the first round, in [1, 1000]"
+    )
+    excitation_horizon: PosFloat = Field(2.0, description="length of each excitation [s]")
+    excitation_amplitude: Annotated[float, Field(gt=0, lt=1)] = Field(
+        0.6, description="excitation amplitude as a fraction of min ū, in (0, 1)"
+    )
+    excitation_band: tuple[PosFloat, PosFloat] = Field(
+        (0.5, 15.0), description="excitation frequencies, log-uniform in (lo, hi) [rad/s]"
+    )
+    rollouts: Annotated[int, Field(ge=1, le=1000)] = Field(
+        16,
+        description="closed-loop experiments on the plant per round (no attack), of T_p + tail "
+        "each: the measurement of the round's policy and the next round's data; in [1, 1000]",
+    )
+    until: Annotated[float, Field(ge=0)] | None = Field(
+        None,
+        description="the found policy acts while t < this [s] and the online critic learns "
+        "alongside; then the critic's policy acts; default (unset): the whole run",
+    )
+
+
+#: ``[learner.search]``: the policy search before the online run, by ``kind``.
+SearchSpec = Annotated[
+    NoSearchSpec | FiniteDifferenceSpec | ModelBasedSpec, Field(discriminator="kind")
+]
 
 
 class BankSpec(BaseModel):
@@ -534,12 +609,16 @@ class Scenario(BaseModel):
                 f"learner.bank.windows = {lrn.bank.windows} is below design.stack_size = "
                 f"{p.stack_size}"
             )
+        if isinstance(lrn.search, FiniteDifferenceSpec | ModelBasedSpec) and lrn.data != "bank":
+            problems.append(
+                f"learner.search.kind = {lrn.search.kind!r} needs learner.data = 'bank' "
+                "(the search's experiments run before the online run, like the bank)"
+            )
+        if isinstance(lrn.search, ModelBasedSpec):
+            lo, hi = lrn.search.excitation_band
+            if lo > hi:
+                problems.append(f"learner.search.excitation_band = ({lo:g}, {hi:g}): need lo <= hi")
         if isinstance(lrn.search, FiniteDifferenceSpec):
-            if lrn.data != "bank":
-                problems.append(
-                    "learner.search.kind = 'finite-difference' needs learner.data = 'bank' "
-                    "(the search's experiments run before the online run, like the bank)"
-                )
             problems += _whole_steps(
                 "learner.search.horizon",
                 lrn.search.horizon,

@@ -40,6 +40,7 @@ from ptirl.experiments.build import (
     design_for,
     scenario_controller,
 )
+from ptirl.experiments.metrics import assumed_bound
 from ptirl.experiments.protocol import (
     admissibility,
     build_stack,
@@ -53,9 +54,11 @@ from ptirl.experiments.scenario import (
     BankSpec,
     FiniteDifferenceSpec,
     KoopmanSpec,
+    ModelBasedSpec,
     QuadraticPISpec,
     Scenario,
 )
+from ptirl.experiments.sweep_sampling import nominal_signal
 from ptirl.game import Game
 from ptirl.learner import (
     IRLController,
@@ -67,6 +70,7 @@ from ptirl.learner import (
 from ptirl.learner.critic import CriticLaw
 from ptirl.learner.search import measured_cost_search
 from ptirl.plants.base import ControlAffinePlant
+from ptirl.signals import PaperAttack, PaperDisturbance
 
 __all__ = [
     "WARM_START_INDEPENDENT",
@@ -75,6 +79,7 @@ __all__ = [
     "Context",
     "InitialWeights",
     "KoopmanWarmStart",
+    "ModelBasedSearch",
     "PipelineInterrupted",
     "PipelineStopped",
     "PolicyIteration",
@@ -572,17 +577,12 @@ class PolicySearch(Stage):
             f"policy search: measured J {found.start_cost:.5g} -> {found.cost:.5g} in "
             f"{found.iterations} iterations ({found.message})"
         )
-        applied, learned = jnp.asarray(found.weights), ctx.controller.policy
         return replace(
             ctx,
             weights=jnp.asarray(found.weights),
             info=ctx.noted("policy_search", info),
             data_time=ctx.data_time + info["plant_time_s"],
-            controller=replace(
-                ctx.controller,
-                initial_policy=lambda x: learned(applied, x)[0],
-                initial_policy_until=math.inf if spec.until is None else spec.until,
-            ),
+            controller=_acting(ctx, found.weights, spec.until),
         )
 
     def online_policy(self) -> str | None:
@@ -590,6 +590,77 @@ class PolicySearch(Stage):
         if self.spec.until == 0.0:
             return None
         return "learner.search.until (the searched policy acts online until then)"
+
+
+def _acting(ctx: Context, weights: Any, until: float | None) -> IRLController:
+    """The online controller with the critic policy of ``weights`` acting until ``until``
+    (unset: the whole run) while the critic learns alongside."""
+    applied, learned = jnp.asarray(weights), ctx.controller.policy
+    return replace(
+        ctx.controller,
+        initial_policy=lambda x: learned(applied, x)[0],
+        initial_policy_until=math.inf if until is None else until,
+    )
+
+
+@dataclass(frozen=True)
+class ModelBasedSearch(Stage):
+    """``[learner.search] kind = "model-based"``: a drift model from measured windows, the
+    critic's policy optimised on it for the deadline over random starts and bounded signals,
+    measured on the plant (:mod:`ptirl.experiments.model_based`); the found policy then acts
+    until ``until`` (default: the whole run) while the online critic learns alongside."""
+
+    spec: ModelBasedSpec
+    phase: ClassVar[str] = "the model-based policy search"
+
+    def run(self, ctx: Context) -> Context:
+        """The context after this step (see the class docstring)."""
+        from ptirl.experiments import model_based  # its own imports are heavy (SciPy)
+
+        sc, spec, built = ctx.scenario, self.spec, ctx.built
+        plant, m, s = built.plant, built.plant.n_input, built.plant.n_disturbance
+        # the training signals within the design's bounds ā, d̄ (none where no bound is known)
+        signals = [
+            model_based.RandomSignals(nominal_signal(dim, paper), assumed_bound(sc, key)[0] or 0.0)
+            for key, dim, paper in (
+                ("attack_bound", m, PaperAttack),
+                ("disturbance_bound", s, PaperDisturbance),
+            )
+        ]
+        ctx.say(
+            f"model-based search: {spec.rounds} rounds, {spec.starts} training draws on the "
+            f"learned model, deadline term {spec.deadline_weight:g} over "
+            f"[{sc.design.deadline:g}, {sc.design.deadline + spec.tail:g}] s"
+        )
+        found = model_based.model_based_search(
+            plant,
+            built.basis,
+            built.game,
+            spec,
+            deadline=sc.design.deadline,
+            r_x=sc.simulation.r_x,
+            radius=sc.learner.bank.radius,
+            model_radius=sc.simulation.omega_radius,
+            attacks=signals[0],
+            disturbances=signals[1],
+            rng=ctx.rng,
+            progress=ctx.say,
+        )
+        info = found.summary()
+        info.update(until=spec.until, deadline_weight=spec.deadline_weight)
+        return replace(
+            ctx,
+            weights=jnp.asarray(found.weights),
+            info=ctx.noted("policy_search", info),
+            data_time=ctx.data_time + found.plant_time,
+            controller=_acting(ctx, found.weights, spec.until),
+        )
+
+    def online_policy(self) -> str | None:
+        """The key of the policy acting online, unless it is set to 0."""
+        if self.spec.until == 0.0:
+            return None
+        return "learner.search.until (the found policy acts online until then)"
 
 
 # --------------------------------------------------------------------------- the bank
@@ -719,6 +790,8 @@ def stages_for(
         stages.append(PolicyIteration(lrn.policy_iterations))
     if isinstance(lrn.search, FiniteDifferenceSpec):
         stages.append(PolicySearch(lrn.search))
+    elif isinstance(lrn.search, ModelBasedSpec):
+        stages.append(ModelBasedSearch(lrn.search))
     stages.append(SharedBank(lrn.bank) if shared_bank else Bank(lrn.bank))
     if lrn.sigma_min_source == "stack":
         stages.append(SigmaFromStack())

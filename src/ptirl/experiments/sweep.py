@@ -96,7 +96,9 @@ from ptirl.experiments.scenario import Scenario
 from ptirl.experiments.sweep_protocol import (
     DataBank,
     data_protocol,
+    frozen_policy,
     gains,
+    protocol_scenario,
     sweep_problem,
 )
 from ptirl.experiments.sweep_sampling import (
@@ -181,10 +183,11 @@ class InitialStateSpec(BaseModel):
     """How the initial states are drawn."""
 
     model_config = _CFG
-    sampling: Literal["shells", "box", "list"] = Field(
+    sampling: Literal["shells", "balls", "box", "list"] = Field(
         "shells",
-        description='"shells": uniform directions on spheres ‖x0‖ = r for each radius; "box": '
-        'uniform in [low, high] ∩ Ω; "list": the given points',
+        description='"shells": uniform directions on spheres ‖x0‖ = r for each radius; '
+        '"balls": uniform in the balls ‖x0‖ <= r for each radius; "box": uniform in '
+        '[low, high] ∩ Ω; "list": the given points',
     )
     radii: list[PosFloat] = Field(
         list(PAPER_RADII),
@@ -312,7 +315,8 @@ class SweepSpec(BaseModel):
             ("initial_states.radii (--radii)", self.initial_states.radii),
             ("min_deadline.radii", self.min_deadline.radii if self.min_deadline else None),
         ):
-            if self.initial_states.sampling == "shells" and radii and max(radii) > omega:
+            shells = self.initial_states.sampling in ("shells", "balls")
+            if shells and radii and max(radii) > omega:
                 raise ValueError(
                     f"{key} = {[float(r) for r in radii]} exceed Ω's radius simulation."
                     f"omega_radius = {omega:g}; allowed: radii in (0, {omega:g}]"
@@ -603,16 +607,22 @@ class _Engine:
             self.progress.note(f"  done in {time.perf_counter() - t0:.1f} s")
         return key, self.banks[key]
 
-    def config_json(self, method: MethodSpec, scale: float) -> str:
-        # ū, λx and the gain are traced inputs: one program serves every ū and deadline
+    def config_json(self, method: MethodSpec, scale: float, deadline: float) -> str:
+        # ū, λx and the gain are traced inputs: one program serves every ū and deadline,
+        # unless the basis itself depends on the deadline (sliding surfaces) and the
+        # protocol is redone per deadline: then each deadline has its basis and program
         del scale
+        sc = self.scenario(method, 1.0)
+        if sc.basis.sliding_factors and self.spec.protocol == "per-deadline":
+            sc = protocol_scenario(sc, deadline)
         cfg = SimulatorConfig(
-            scenario=self.scenario(method, 1.0),
+            scenario=sc,
             n_steps=self.n_steps,
             norm_every=self.every,
             attack=self.kinds["attack"],
             disturbance=self.kinds["disturbance"],
             keep_trajectories=self.spec.keep_trajectories,
+            frozen_policy=frozen_policy(sc),
         )
         return cfg.model_dump_json()
 
@@ -649,7 +659,7 @@ class _Engine:
                     "deadline_index": np.full(n, round(res.T_p / self.dt)),
                     "owner": np.stack([np.full(n, j), np.asarray(idx)], axis=1),
                 }
-                cfg = self.config_json(method, scale)
+                cfg = self.config_json(method, scale, deadline)
                 groups.setdefault((cfg, key), [bank]).append(per_run)
             for (cfg, _), (bank, *parts) in groups.items():
                 cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}

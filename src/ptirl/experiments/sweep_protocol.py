@@ -26,9 +26,21 @@ from ptirl.experiments.build import (
     game_lambda_x,
 )
 from ptirl.experiments.run import describe
-from ptirl.experiments.scenario import Scenario, updated
+from ptirl.experiments.scenario import (
+    FiniteDifferenceSpec,
+    ModelBasedSpec,
+    Scenario,
+    updated,
+)
 
-__all__ = ["DataBank", "data_protocol", "gains", "protocol_scenario", "sweep_problem"]
+__all__ = [
+    "DataBank",
+    "data_protocol",
+    "frozen_policy",
+    "gains",
+    "protocol_scenario",
+    "sweep_problem",
+]
 
 
 @dataclass(frozen=True)
@@ -86,16 +98,31 @@ def protocol_scenario(sc: Scenario, deadline: float) -> Scenario:
     return updated(sc, {"design": {"deadline": deadline}, "simulation": {"horizon": horizon}})
 
 
+def frozen_policy(sc: Scenario) -> bool:
+    """True when the protocol of ``sc`` leaves its searched critic weights acting for the
+    whole run (``learner.search`` with ``until`` unset): the batched loop carries that
+    policy (:class:`~ptirl.experiments.batch.SimulatorConfig` ``frozen_policy``)."""
+    spec = sc.learner.search
+    if not isinstance(spec, FiniteDifferenceSpec | ModelBasedSpec):
+        return False
+    return sc.learner.data == "bank" and spec.until is None
+
+
 def sweep_problem(sc: Scenario) -> str | None:
     """Why ``ptirl sweep`` cannot run ``sc`` (one line), or ``None``: a stage of its
-    protocol that leaves a policy acting in the online run, which the batched loop does not
-    carry (:meth:`ptirl.experiments.stages.Stage.online_policy`)."""
+    protocol that leaves a policy acting in the online run that the batched loop does not
+    carry (:meth:`ptirl.experiments.stages.Stage.online_policy`): the Koopman policy, or a
+    searched policy that hands over at a time ``until``. A searched policy acting for the
+    whole run is carried (:func:`frozen_policy`)."""
+    if frozen_policy(sc):
+        return None
     for stage in stages.stages_for(sc):
         key = stage.online_policy()
         if key is not None:
             return (
-                f"ptirl sweep cannot run {key}: the batched loop carries no policy override; "
-                "set it to 0 (the critic's policy from t = 0), or use ptirl run"
+                f"ptirl sweep cannot run {key}: the batched loop carries a searched policy "
+                "acting for the whole run (until unset) or none; set it to 0 (the critic's "
+                "policy from t = 0) or unset it, or use ptirl run"
             )
     return None
 

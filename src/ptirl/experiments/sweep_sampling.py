@@ -67,10 +67,11 @@ def sample_initial_states(
     """Initial states and their group radius: ``(x0s (R, n), radius (R,))``.
 
     ``"shells"``: ``n_runs`` split as evenly as possible over the radii (the first radii get
-    the remainder), directions uniform on the sphere. ``"box"``: rejection sampling of the
+    the remainder), directions uniform on the sphere; ``"balls"``: the same split, uniform in
+    each ball ``‖x0‖ ≤ r`` (group radius ``r``). ``"box"``: rejection sampling of the
     box inside Ω; the group radius is ``‖x0‖``. ``"list"``: the points, cycled to ``n_runs``.
     """
-    if spec.sampling == "shells":
+    if spec.sampling in ("shells", "balls"):
         radii = np.asarray(spec.radii, dtype=float)
         if np.any(radii > omega_radius):
             raise ValueError(f"radii {radii.tolist()} exceed Ω's radius {omega_radius:g}")
@@ -79,6 +80,8 @@ def sample_initial_states(
         labels = np.repeat(radii, counts)
         z = rng.standard_normal((n_runs, n_state))
         z /= np.linalg.norm(z, axis=1, keepdims=True)
+        if spec.sampling == "balls":  # the radius of a uniform point in the n-ball: r U^(1/n)
+            return z * (labels * rng.uniform(size=n_runs) ** (1.0 / n_state))[:, None], labels
         return z * labels[:, None], labels
     if spec.sampling == "box":
         lo = np.asarray(spec.low, dtype=float)
