@@ -288,3 +288,22 @@ def test_the_stage_acts_with_the_found_weights_and_charges_its_plant_time() -> N
     assert math.isfinite(info["rounds"][1]["held_out_residual"])
     assert prep.controller.initial_policy is not None
     assert prep.controller.initial_policy_until == math.inf
+
+
+def test_the_example_scenario_is_the_model_based_protocol() -> None:
+    from pathlib import Path
+
+    path = Path(__file__).parent.parent / "examples" / "model-based.toml"
+    sc = ptirl.load_scenario(str(path))
+    assert sc.learner.search.kind == "model-based"
+    assert sc.basis.sliding_factors == [1.0, 2.0]
+    assert build.build_scenario(sc).basis.size == 16
+    from ptirl.experiments.scenario import scenario_to_toml
+    from ptirl.studies.paper import scenario_for
+
+    expected = updated(
+        scenario_for(2.2, "model-based"),
+        {"name": sc.name, "description": sc.description},
+    )
+    assert sc == expected
+    assert scenario_to_toml(sc) in path.read_text(encoding="utf-8"), "regenerate the example"

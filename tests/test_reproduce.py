@@ -366,7 +366,7 @@ def test_refuses_an_existing_directory_without_force(
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any], str]:
     out = tmp_path_factory.mktemp("reproduce") / "results"
-    code = main(["reproduce", "--quick", "--out", str(out)])
+    code = main(["reproduce", "--quick", "--model-based", "--out", str(out)])
     assert code == 0
     report = json.loads((out / "report.json").read_text(encoding="utf-8"))
     return out, report, (out / "report.md").read_text(encoding="utf-8")
@@ -388,6 +388,7 @@ def test_quick_report_has_every_claim_and_design_number(
         "offline-pi",
         "policy-search",
         "deadline-search",
+        "model-based",
     }
     assert report["quick"] is True
     assert report["wall_time_s"] > 0
@@ -418,8 +419,13 @@ def test_quick_runs_respect_the_bound_and_cover_the_table(
         (m, d) for m in METHODS for d in DEADLINES
     }
     assert {r["ic"] for r in head} == {"nominal", "|x0|=2.40"}
-    # the multi-IC test runs under the headline and deadline-search, the others start at x0
-    assert report["settings"]["multi_ic_protocols"] == ["warm-start", "deadline-search"]
+    # the multi-IC test runs under the headline, deadline-search and the deadline protocol;
+    # the others start at x0
+    assert report["settings"]["multi_ic_protocols"] == [
+        "warm-start",
+        "deadline-search",
+        "model-based",
+    ]
     for protocol, claims in report["claims_by_protocol"].items():
         multi = protocol in report["settings"]["multi_ic_protocols"]
         assert [c["id"] for c in claims] == (

@@ -9,7 +9,7 @@ from typing import Any
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """``ptirl reproduce [--out DIR] [--quick] [--variants] [--seed N] [--jobs N] [--force]``."""
+    """``ptirl reproduce [--out DIR] [--quick] [--variants] [--model-based] [--seed N] ...``."""
     p = subparsers.add_parser(
         "reproduce",
         help="reproduce the paper's experiment: runs, baselines, figures and a claims report",
@@ -32,6 +32,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--variants",
         action="store_true",
         help="also run the design variants at T_p = 2.2 s (a few minutes more)",
+    )
+    p.add_argument(
+        "--model-based",
+        action="store_true",
+        help="also run the model-based protocol, built to meet the deadline (beyond the paper; "
+        "minutes per deadline and baseline)",
     )
     p.add_argument(
         "--seed",
@@ -74,6 +80,7 @@ def _run_reproduce(args: argparse.Namespace) -> int:
     repro = reproduce(
         quick=args.quick,
         variants=args.variants,
+        model_based=args.model_based,
         jobs=args.jobs,
         seed=args.seed,
         progress=_progress,

@@ -60,9 +60,12 @@ __all__ = [
     "ModelBasedResult",
     "RandomSignals",
     "deadline_objective",
+    "deadline_runs",
     "deadline_share",
     "minimise",
     "model_based_search",
+    "optimise_policy",
+    "training_draws",
 ]
 
 
@@ -137,6 +140,8 @@ def minimise(
     *,
     maxiter: int,
     step: float,
+    progress: Callable[[str], None] | None = None,
+    every: int = 50,
 ) -> Minimum:
     """Adam (Kingma & Ba 2015; β1 = 0.9, β2 = 0.999) from ``w0`` with step ``step`` [weight
     units], keeping the best iterate. L-BFGS-B stops here after 15–25 evaluations on
@@ -157,10 +162,82 @@ def minimise(
             continue
         if val < best_f:
             best_x, best_f = x.copy(), val
+        if progress is not None and it % every == 0:
+            progress(f"  iteration {it}/{maxiter}: objective {val:.5g} (best {best_f:.5g})")
         m1 = 0.9 * m1 + 0.1 * grad
         m2 = 0.999 * m2 + 0.001 * grad * grad
         x = x - step * (m1 / (1 - 0.9**it)) / (np.sqrt(m2 / (1 - 0.999**it)) + 1e-12)
     return Minimum(best_x, best_f, first, maxiter)
+
+
+def optimise_policy(
+    plant: ControlAffinePlant,
+    basis: Basis,
+    game: Game,
+    draws: tuple[Any, SignalParams, SignalParams],
+    w0: np.ndarray,
+    spec: Any,
+    *,
+    deadline: float,
+    r_x: float,
+    progress: Callable[[str], None] | None = None,
+) -> Minimum:
+    """Step 2 of the module docstring on ``plant`` (the learned model; with the real plant,
+    the true-model ceiling of the same policy class, a reference that uses ``f``):
+    :func:`minimise` of :func:`deadline_objective` over ``draws = (x0s, attacks,
+    disturbances)`` from ``w0``, with ``spec``'s horizon ``T_p + tail``, step, weight and
+    iterations."""
+    n_steps = round((deadline + spec.tail) / spec.dt)
+    objective = deadline_objective(
+        plant,
+        basis,
+        game,
+        *draws,
+        horizon=n_steps * spec.dt,
+        dt=spec.dt,
+        deadline=deadline,
+        r_x=r_x,
+        deadline_weight=spec.deadline_weight,
+    )
+    return minimise(objective, w0, maxiter=spec.iterations, step=spec.step, progress=progress)
+
+
+def training_draws(
+    spec: Any,
+    n_state: int,
+    radius: float,
+    attacks: RandomSignals,
+    disturbances: RandomSignals,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, SignalParams, SignalParams]:
+    """``spec.starts`` training draws: starts uniform in the ball of ``radius``, an attack
+    and a disturbance each, in this order from ``rng``."""
+    x0 = sample_ball(spec.starts, n_state, radius, rng)
+    return x0, attacks.draw(spec.starts, rng), disturbances.draw(spec.starts, rng)
+
+
+def deadline_runs(
+    plant: ControlAffinePlant,
+    basis: Basis,
+    game: Game,
+    weights: Any,
+    draws: tuple[Any, SignalParams, SignalParams],
+    *,
+    horizon: float,
+    dt: float,
+) -> np.ndarray:
+    """``‖x(t_k)‖`` (runs, samples) of the saddle policy of fixed ``weights`` from each draw,
+    RK4 at ``dt`` with the input held per step (the evaluation of a policy on held-out
+    draws; on the real plant this runs the plant, as an experiment would)."""
+    _, loop = signal_loop_program(plant, basis, game, horizon, dt)
+    X0, A, D = (jax.tree.map(jnp.asarray, d) for d in draws)
+    w = jnp.asarray(weights, dtype=jnp.float64)
+
+    def one(x0: jax.Array, ap: SignalParams, dp: SignalParams) -> jax.Array:
+        xs = loop(w, x0, lambda t: multisine(ap, t), lambda t: multisine(dp, t))[0]
+        return jnp.linalg.norm(xs, axis=1)
+
+    return np.asarray(jax.jit(jax.vmap(one))(X0, A, D))
 
 
 def deadline_share(X: np.ndarray, dt: float, deadline: float, r_x: float) -> float:
@@ -240,8 +317,7 @@ def model_based_search(
         f"model-based: {spec.excitation_trajectories} excitation experiments of "
         f"{spec.excitation_horizon:g} s"
     )
-    train_x0 = sample_ball(spec.starts, n, radius, rng)
-    train_a, train_d = attacks.draw(spec.starts, rng), disturbances.draw(spec.starts, rng)
+    train_x0, train_a, train_d = training_draws(spec, n, radius, attacks, disturbances, rng)
     features = PolynomialBasis(n, degrees=tuple(spec.model_degrees))
 
     def policy(w: np.ndarray) -> Callable[[jax.Array], jax.Array]:
@@ -257,20 +333,17 @@ def model_based_search(
         model = LearnedPlant(fit, g, k, n, plant.n_input, plant.n_disturbance)
         if w is None:  # the LQR weights of the model's linearisation
             w = start = np.asarray(lqr_weights(model, basis, game), dtype=np.float64)
-        objective = deadline_objective(
+        sol = optimise_policy(
             model,
             basis,
             game,
-            train_x0,
-            train_a,
-            train_d,
-            horizon=horizon,
-            dt=dt,
+            (train_x0, train_a, train_d),
+            w,
+            spec,
             deadline=deadline,
             r_x=r_x,
-            deadline_weight=spec.deadline_weight,
+            progress=progress,
         )
-        sol = minimise(objective, w, maxiter=spec.iterations, step=spec.step)
         w = np.asarray(sol.x, dtype=np.float64)
         x0r = sample_ball(spec.rollouts, n, radius, rng)
         Xr, Ur = closed_loop_rollout(plant, policy(w), x0r, dt=dt, n_steps=n_steps)

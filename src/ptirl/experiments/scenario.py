@@ -354,9 +354,11 @@ class ModelBasedSpec(BaseModel):
         description="weight β of the deadline term β ∫_{T_p}^{T_p+tail} log(1 + ‖x‖²/r_x²) dt "
         "added to the game's cost ∫ Q + U; finite, >= 0",
     )
-    dt: PosFloat = Field(0.004, description="RK4 step of the model and of the experiments [s]")
+    dt: PosFloat = Field(
+        0.004, description="RK4 step of the model and of the experiments, input held per step [s]"
+    )
     model_degrees: list[Annotated[int, Field(ge=1, le=7)]] = Field(
-        [1, 2, 3, 4, 5],
+        [1, 2, 3],
         min_length=1,
         description="total degrees of the polynomial features of the drift model f̂, each in [1, 7]",
     )
@@ -370,8 +372,11 @@ class ModelBasedSpec(BaseModel):
     excitation_amplitude: Annotated[float, Field(gt=0, lt=1)] = Field(
         0.6, description="excitation amplitude as a fraction of min ū, in (0, 1)"
     )
-    excitation_band: tuple[PosFloat, PosFloat] = Field(
-        (0.5, 15.0), description="excitation frequencies, log-uniform in (lo, hi) [rad/s]"
+    excitation_band: list[PosFloat] = Field(
+        [0.5, 15.0],
+        min_length=2,
+        max_length=2,
+        description="excitation frequencies, log-uniform in [lo, hi] [rad/s]",
     )
     rollouts: Annotated[int, Field(ge=1, le=1000)] = Field(
         16,

@@ -20,6 +20,7 @@ __all__ = [
     "BASELINES",
     "BASELINE_DEADLINE",
     "DEADLINES",
+    "DEADLINE_PROTOCOL",
     "DEADLINE_TASK_GROUPS",
     "DEADLINE_WEIGHT",
     "DESIGN_RTOL",
@@ -29,9 +30,12 @@ __all__ = [
     "HEADLINE_PROTOCOL",
     "IC_LEVELS",
     "METHODS",
+    "MODEL_BASED_BANK_WINDOWS",
+    "MODEL_BASED_DEADLINE_WEIGHT",
     "MULTI_IC_PROTOCOLS",
     "NEAR_BOUND",
     "NOMINAL_LEVEL",
+    "OPTIONAL_PROTOCOLS",
     "PAPER_DESIGN",
     "PROTOCOLS",
     "QUICK_IC_LEVELS",
@@ -96,6 +100,12 @@ BASELINES: dict[str, dict[str, dict[str, Any]]] = {
 #: probe (research/deadline_search.py, a hinge), kept for this form before it was measured.
 #: docs/results.md shows β = 3, 10, 30 and 100.
 DEADLINE_WEIGHT = 10.0
+#: β of the ``model-based`` protocol's deadline term: the value of the true-model study of
+#: issue 21 (its "what is possible" table), fixed before the protocol was measured.
+MODEL_BASED_DEADLINE_WEIGHT = 10.0
+#: Bank windows of the ``model-based`` protocol: the stack's σ_min under the found policy was
+#: 0.0276 from 600 windows at seed 0 (below σ_req = 0.03); the stack keeps the best 200.
+MODEL_BASED_BANK_WINDOWS = 1500
 #: The deadline of the scenario the baselines run under. Their gains and costs do not depend
 #: on T_p, so the same run gives their rows at every deadline (``runner.at_deadline``); their
 #: warm start is then bit for bit PT-IRL's at this deadline.
@@ -267,23 +277,49 @@ PROTOCOLS: dict[str, Protocol] = {
             },
         },
     ),
+    "model-based": Protocol(
+        "model-based",
+        "named variant, beyond the paper, built to meet the deadline: no warm start; a drift "
+        "model fitted to measured windows (integral form, known g, no f), the critic's policy "
+        "optimised on it for the deadline (the game's cost plus "
+        f"{MODEL_BASED_DEADLINE_WEIGHT:g} ∫_{{T_p}}^{{T_p+2}} log(1 + ‖x‖²/r_x²) dt) over 64 "
+        "random starts with random attacks and disturbances within ā, d̄, two rounds of fit → "
+        "optimise → closed-loop experiments on the plant; on the basis quadratic + ‖x‖ + "
+        "‖x‖^1.5 + the cones of the sliding variables v_i + c q_i, c from the deadline "
+        "(examples/model-based.toml). The found policy acts for the whole run while the "
+        "critic learns alongside. The baselines get the same protocol without the deadline "
+        "term, for their own cost",
+        {
+            "warm_start": {"kind": "none"},
+            "policy_iterations": 0,
+            "search": {"kind": "model-based", "deadline_weight": MODEL_BASED_DEADLINE_WEIGHT},
+            # under the stiffer found policy 600 windows gave σ_min = 0.028 < σ_req = 0.03
+            "bank": {"windows": MODEL_BASED_BANK_WINDOWS},
+        },
+        {"norm_powers": [1.0, 1.5], "sliding_factors": [1.0, 2.0]},
+    ),
 }
 #: How the T_p = 2.2 s protocols are split into worker tasks (the other deadline runs all of
 #: them in one): the policy-iteration protocols and the searches take about as long.
 DEADLINE_TASK_GROUPS: tuple[tuple[str, ...], ...] = (
     ("warm-start", "offline-pi"),
     ("policy-search", "deadline-search"),
+    ("model-based",),
 )
 #: The protocol of the headline claims, chosen before measuring: the paper's claims 2, 7 and
 #: 8 are about what the critic law does while it learns; under ``"offline-pi"`` the law
 #: starts at the fixed point of the same stack and has nothing left to learn, so those
 #: claims would test nothing.
 HEADLINE_PROTOCOL = "warm-start"
+#: The protocol named, before it was measured on this experiment, as the one that delivers
+#: the deadline (issue 21): its claims 3 and 7 and the promise ‖x(t)‖ ≤ r_x for t ≥ T_p are
+#: the product's; the headline stays the paper's reference row.
+DEADLINE_PROTOCOL = "model-based"
 #: The protocols whose PT-IRL runs also start from every level of :data:`IC_LEVELS` (the
 #: multi-initial-condition test, claims 5 and 6): the headline, and ``deadline-search``, the
 #: variant that meets claim 3, so that claims 3, 4 and 5 are scored on one protocol. At
 #: T_p = 10 s ``deadline-search``'s runs are ``policy-search``'s policy (the term is empty).
-MULTI_IC_PROTOCOLS = (HEADLINE_PROTOCOL, "deadline-search")
+MULTI_IC_PROTOCOLS = (HEADLINE_PROTOCOL, "deadline-search", DEADLINE_PROTOCOL)
 
 #: Coarser settings of ``--quick`` (CI smoke test): the numbers are not the reproduction's.
 QUICK_LEARNER = {"bank": {"windows": 250}, "warm_start": {"rounds": 1}}
@@ -373,6 +409,8 @@ def scenario_for(deadline: float, protocol: str, *, quick: bool = False, seed: i
     data["basis"].update(PROTOCOLS[protocol].basis)
     if quick:
         data = merged(data, {"learner": QUICK_LEARNER})
+        if "bank" in PROTOCOLS[protocol].learner:  # the protocol's own bank size stays
+            data = merged(data, {"learner": {"bank": PROTOCOLS[protocol].learner["bank"]}})
         if data["learner"]["policy_iterations"] > 0:
             data["learner"]["policy_iterations"] = QUICK_PI_ROUNDS
         if data["learner"]["search"]["kind"] != "none":
@@ -426,6 +464,19 @@ def variant_scenario(
     return sc
 
 
-def protocol_order() -> tuple[str, ...]:
-    """The protocols in report order: the headline first, then the others as listed."""
-    return (HEADLINE_PROTOCOL, *(p for p in PROTOCOLS if p != HEADLINE_PROTOCOL))
+#: Protocols run only on request (``ptirl reproduce --model-based``): each costs minutes of
+#: policy optimisation per deadline and baseline, against seconds for the others.
+OPTIONAL_PROTOCOLS = ("model-based",)
+
+
+def protocol_order(*, model_based: bool = False) -> tuple[str, ...]:
+    """The protocols in report order: the headline first, then the others as listed
+    (:data:`OPTIONAL_PROTOCOLS` only with ``model_based``)."""
+    return (
+        HEADLINE_PROTOCOL,
+        *(
+            p
+            for p in PROTOCOLS
+            if p != HEADLINE_PROTOCOL and (model_based or p not in OPTIONAL_PROTOCOLS)
+        ),
+    )

@@ -298,6 +298,7 @@ def reproduce(
     *,
     quick: bool = False,
     variants: bool = False,
+    model_based: bool = False,
     jobs: int | None = None,
     seed: int = 0,
     progress: Progress | None = None,
@@ -306,7 +307,9 @@ def reproduce(
 
     ``quick``: coarser settings for smoke tests (:data:`~.config.QUICK_LEARNER`,
     :data:`~.config.QUICK_SIMULATION`, two initial states). ``variants``: also run the design
-    variants of :data:`~.config.VARIANTS` at ``T_p = 2.2`` (a few minutes more). ``jobs``:
+    variants of :data:`~.config.VARIANTS` at ``T_p = 2.2`` (a few minutes more).
+    ``model_based``: also run the ``model-based`` protocol (:data:`~.config.DEADLINE_PROTOCOL`,
+    the one built to meet the deadline; minutes per deadline and baseline). ``jobs``:
     worker processes (default :func:`~.tasks.default_jobs`; 1 runs everything in this
     process); the deadlines are independent, so two workers halve the wall time on two free
     cores. ``seed``: the :attr:`Scenario.seed` of every run (data banks, probing, the
@@ -332,7 +335,7 @@ def reproduce(
 
     jobs = default_jobs() if jobs is None else max(1, int(jobs))
     levels = QUICK_IC_LEVELS if quick else IC_LEVELS
-    protocols = protocol_order()
+    protocols = protocol_order(model_based=model_based)
     slots = _deadline_slots(protocols)
     say(
         f"{len(DEADLINES)} deadlines × {len(protocols)} protocols × {len(METHODS)} methods, "
