@@ -6,9 +6,10 @@ For each deadline T_p the scenario ``examples/model-based.toml`` is moved to tha
 draws (starts uniform in ‖x0‖ ≤ 1.94, random attacks and disturbances within the paper's
 bounds, the sweep's own generator), horizon T_p + 2, so a run *meets* T_p when ‖x(t)‖ ≤ r_x
 on [T_p, T_p + 2]. The ceiling is the same objective optimised with the true drift (a
-reference, as in ``ptirl.experiments.references``: it uses f) from the same training draws,
-evaluated on the same held-out draws by direct rollouts, with the learned weights evaluated
-the same way beside it (a check against the sweep's number).
+reference, as in ``ptirl.experiments.references``: it uses f) from the LQR weights of the true
+model, on training draws of the same kind and number (their own generator), evaluated on the
+same held-out draws by direct rollouts, with the learned weights evaluated the same way beside
+it (a check against the sweep's number).
 
     python research/deadline_delivered.py [--deadlines 2.2 2.5 3 5 10] [--n-runs 256]
         [--seed 0] [--ceiling-deadlines 2.2 2.5 3] [--json out.json]
@@ -19,7 +20,6 @@ Results of the session that wrote it: docs/results.md, "The deadline delivered".
 
 import argparse
 import json
-import math
 import time
 from pathlib import Path
 
@@ -34,6 +34,7 @@ from ptirl.experiments.model_based import (
     optimise_policy,
     training_draws,
 )
+from ptirl.experiments.protocol import deadline_sample
 from ptirl.experiments.references import lqr_weights
 from ptirl.experiments.scenario import updated
 from ptirl.experiments.sweep import draw_runs
@@ -93,7 +94,8 @@ def _ceiling(sc, n_runs_draws, horizon, dt):
 
 
 def _share(norms, dt, deadline, r_x):
-    k0 = math.ceil(deadline / dt - 1e-9)
+    """Share of runs with ‖x(t)‖ <= r_x at every sample from T_p on (the sweep's "meets")."""
+    k0 = deadline_sample(deadline, dt)
     inside = np.all(norms[:, k0:] <= r_x, axis=1) & np.all(np.isfinite(norms), axis=1)
     return float(np.mean(inside))
 
@@ -105,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     extra = {k: json.loads(v) for k, v in (s.split("=", 1) for s in args.set)}
     rows = []
     for T_p in args.deadlines:
-        horizon = T_p + 2.0
+        horizon = T_p + float(extra.get("tail", base.learner.search.tail))
         sc = updated(
             base,
             {

@@ -183,15 +183,24 @@ def test_adam_finds_the_minimum_of_a_quadratic() -> None:
     assert res.fun < res.start_fun
 
 
-def test_adam_skips_a_non_finite_evaluation() -> None:
+def test_adam_backs_off_from_a_non_finite_region() -> None:
+    """The minimum (w = 1) lies where the objective is NaN (w > 0.5): the search must end at
+    the boundary, with a bounded number of failed evaluations (it halves its step after each
+    one instead of stepping into the region again)."""
+    calls = {"bad": 0}
+
     def vg(w):
-        bad = w[0] > 0.5
-        v = jnp.where(bad, jnp.nan, jnp.sum((w - 1.0) ** 2))
-        return v, 2 * (w - 1.0)
+        if float(w[0]) > 0.5:
+            calls["bad"] += 1
+            return jnp.asarray(jnp.nan), jnp.full(1, jnp.nan)
+        return jnp.sum((w - 1.0) ** 2), 2 * (w - 1.0)
 
     res = minimise(vg, np.zeros(1), maxiter=300, step=0.05)
     assert math.isfinite(res.fun)
-    assert res.x[0] <= 0.5
+    assert 0.45 < res.x[0] <= 0.5
+    # each failure halves the step: about log2(0.05 / 1e-16) ≈ 50 of them at most, where a
+    # search that repeated its step would fail on every return to the boundary (> 100)
+    assert calls["bad"] <= 55
 
 
 def test_deadline_share_counts_trajectories_inside_after_the_deadline() -> None:
@@ -235,6 +244,7 @@ def test_sliding_basis_from_the_deadline() -> None:
     sc = _scenario()
     built = build.build_scenario(sc)
     assert built.basis.size == 16
+    assert sc.design.n_basis == 16  # the schema counts the cones as the builder does
     slope = build.sliding_slope(sc)
     T_X = build.design_for(sc.design).T_X
     assert slope == pytest.approx(math.log(2.0 / 0.04) / T_X, rel=1e-12)
@@ -257,18 +267,43 @@ def test_sliding_basis_needs_an_even_state() -> None:
 
 
 def test_model_based_schema() -> None:
-    with pytest.raises(Exception, match="excitation_band"):
+    with pytest.raises(ValueError, match="excitation_band"):
         _scenario(excitation_band=[10.0, 1.0])
-    with pytest.raises(Exception, match=r"learner\.data = 'bank'"):
+    with pytest.raises(ValueError, match=r"learner\.data = 'bank'"):
         updated(_scenario(), {"learner": {"data": "online"}})
-    with pytest.raises(Exception, match="excitation_amplitude"):
+    with pytest.raises(ValueError, match="excitation_amplitude"):
         _scenario(excitation_amplitude=1.5)
+    with pytest.raises(ValueError, match="model_degrees"):
+        _scenario(model_degrees=[1, 1])
+    with pytest.raises(ValueError, match="tail"):
+        _scenario(tail=1.001)
+    with pytest.raises(ValueError, match="sliding_factors"):
+        updated(_scenario(), {"basis": {"sliding_factors": [1.0, 1.0]}})
 
 
 # --------------------------------------------------------------------------- the stage
 
 
-def test_the_stage_acts_with_the_found_weights_and_charges_its_plant_time() -> None:
+def test_the_stage_acts_with_the_found_weights_and_charges_its_plant_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The stage optimises on the learned model only (never on the real plant), charges every
+    experiment, and leaves the found weights acting for the whole run."""
+    from ptirl.experiments import model_based
+
+    seen = []
+    real_optimise, real_lqr = model_based.optimise_policy, model_based.lqr_weights
+
+    def optimise(plant, *a, **kw):
+        seen.append(type(plant))
+        return real_optimise(plant, *a, **kw)
+
+    def lqr(plant, *a, **kw):
+        seen.append(type(plant))
+        return real_lqr(plant, *a, **kw)
+
+    monkeypatch.setattr(model_based, "optimise_policy", optimise)
+    monkeypatch.setattr(model_based, "lqr_weights", lqr)
     sc = _scenario(
         rounds=2,
         iterations=3,
@@ -288,6 +323,11 @@ def test_the_stage_acts_with_the_found_weights_and_charges_its_plant_time() -> N
     assert math.isfinite(info["rounds"][1]["held_out_residual"])
     assert prep.controller.initial_policy is not None
     assert prep.controller.initial_policy_until == math.inf
+    assert seen == [LearnedPlant] * 3  # the LQR start and two rounds, all on the model
+    x = jnp.array([0.3, -0.2, 0.1, 0.4])
+    np.testing.assert_array_equal(
+        prep.controller.initial_policy(x), prep.controller.policy(jnp.asarray(prep.weights), x)[0]
+    )
 
 
 def test_the_example_scenario_is_the_model_based_protocol() -> None:

@@ -43,6 +43,7 @@ from ptirl.experiments.sweep import (
     SignalFamilySpec,
     SweepSpec,
     data_protocol,
+    draw_runs,
     load_sweep,
     run_sweep,
     sample_initial_states,
@@ -711,3 +712,30 @@ def test_balls_sampling_is_uniform_in_the_ball() -> None:
     # P(‖x‖ <= r) = (r/2)^4 in the 4-ball
     for q in (0.5, 1.0, 1.5):
         assert np.mean(r <= q) == pytest.approx((q / 2.0) ** 4, abs=0.03)
+
+
+def test_balls_flag_keeps_the_files_radii(tmp_path: Path) -> None:
+    """``--balls`` changes only the sampling of a file's ``[sweep.initial_states]``, and
+    ``--horizon`` sets the runs' length; the minimum-deadline search draws in balls too."""
+    path = tmp_path / "s.toml"
+    path.write_text(
+        SMALL + "\n[sweep]\nn_runs = 2\n[sweep.initial_states]\nradii = [1.0]\n",
+        encoding="utf-8",
+    )
+    out = tmp_path / "out"
+    code = main(
+        ["sweep", str(path), "--out", str(out), "--balls", "--horizon", "1.5", "--no-figures"]
+    )
+    assert code == 0
+    spec = json.loads((out / "summary.json").read_text())["spec"]
+    assert spec["initial_states"]["sampling"] == "balls"
+    assert spec["initial_states"]["radii"] == [1.0]
+    assert spec["horizon"] == 1.5
+    runs = (out / "runs.csv").read_text().splitlines()
+    assert len(runs) == 3
+    loaded = load_sweep(str(path))
+    draws = draw_runs(loaded.model_copy(update={"initial_states": InitialStateSpec(
+        sampling="balls", radii=[1.0])}), 50, [2.0], 1)  # fmt: skip
+    r = np.linalg.norm(draws.x0, axis=1)
+    assert np.all(r <= 2.0)
+    assert np.min(r) < 1.5  # in the ball, not on the sphere

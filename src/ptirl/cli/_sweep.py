@@ -115,11 +115,12 @@ def _overrides(args: argparse.Namespace, omega_radius: float = 4.0) -> dict[str,
     scale = min(1.0, omega_radius / 4.0)
     quick_radii = [r * scale for r in QUICK_RADII] if scale != 1.0 else QUICK_RADII
     radii = args.radii or (quick_radii if quick else None)
-    sampling = "balls" if args.balls else "shells"
-    if radii:
-        out["initial_states"] = {"sampling": sampling, "radii": radii}
-    elif args.balls:
-        out["initial_states"] = {"sampling": sampling}
+    # --radii alone means shells (over a file's box or list); --balls keeps the file's radii
+    init: dict[str, Any] = {"radii": radii} if radii else {}
+    if args.balls or radii:
+        init["sampling"] = "balls" if args.balls else "shells"
+    if init:
+        out["initial_states"] = init
     md: dict[str, Any] = {}
     if args.fraction is not None:
         md["fraction"] = args.fraction

@@ -9,7 +9,8 @@ deadline delivered"). Each round:
    and the known ``g`` only. The first round's data are open-loop multi-sine excitations
    (:func:`ptirl.warmstart.data.collect_excitation_data`); later rounds add the closed-loop
    experiments of the policy found in the round before, which put data where that policy
-   goes. The newest experiments are first used as held-out data for the previous fit.
+   goes. Each round's fit is also scored on the experiments its policy then led to (data it
+   was not fitted on: ``held_out_residual``).
 2. **Optimise** the critic weights ``W`` of the saddle policy
    ``u = −ū tanh(½R⁻¹Ū⁻¹gᵀ∇φᵀW)`` on the model (:class:`ptirl.plants.learned.LearnedPlant`)
    by Adam (:func:`minimise`) with ``jax.value_and_grad`` through the RK4 closed loop. The
@@ -45,7 +46,12 @@ import jax.numpy as jnp
 
 from ptirl.basis import Basis, PolynomialBasis
 from ptirl.experiments.batch import SignalParams, multisine
-from ptirl.experiments.protocol import deadline_sample, sample_ball, signal_loop_program
+from ptirl.experiments.protocol import (
+    deadline_sample,
+    deadline_term,
+    sample_ball,
+    signal_loop_program,
+)
 from ptirl.experiments.references import lqr_weights
 from ptirl.experiments.sweep_sampling import sample_signal_params
 from ptirl.game import Game, saddle_policies
@@ -62,6 +68,7 @@ __all__ = [
     "deadline_objective",
     "deadline_runs",
     "deadline_share",
+    "excitation",
     "minimise",
     "model_based_search",
     "optimise_policy",
@@ -115,8 +122,7 @@ def deadline_objective(
 
     def one(w: jax.Array, x0: jax.Array, ap: SignalParams, dp: SignalParams) -> jax.Array:
         xs, _, cost = loop(w, x0, lambda t: multisine(ap, t), lambda t: multisine(dp, t))
-        z = jnp.linalg.norm(xs[k0:], axis=1) / r_x
-        return cost + beta * jnp.sum(jnp.log1p(z * z)) * dt
+        return cost + deadline_term(xs, k0, r_x, beta, dt)
 
     def mean(w: jax.Array) -> jax.Array:
         return jnp.mean(jax.vmap(lambda x0, ap, dp: one(w, x0, ap, dp))(X0, A, D))
@@ -147,26 +153,30 @@ def minimise(
     units], keeping the best iterate. L-BFGS-B stops here after 15–25 evaluations on
     "relative reduction of f" (the saturated closed loop's cost is piecewise smooth and its
     line searches fail; docs/results.md), while Adam's normalised steps keep going. Written
-    out because it is six lines; a non-finite value or gradient (a rollout that diverged) is
-    not a candidate and its step is skipped."""
+    out because it is a few lines. A non-finite value or gradient (a rollout that diverged)
+    is never a candidate: the search goes back to the best iterate with its moments reset
+    and half the step, so it does not step into the same region again."""
     x = np.array(w0, dtype=np.float64)
     m1, m2 = np.zeros_like(x), np.zeros_like(x)
     best_x, best_f, first = x.copy(), math.inf, math.nan
+    lr, t = float(step), 0
     for it in range(1, maxiter + 1):
         v, g = value_and_grad(jnp.asarray(x))
         val, grad = float(v), np.asarray(g, dtype=np.float64)
         if it == 1:
             first = val
         if not (math.isfinite(val) and np.all(np.isfinite(grad))):
-            x = best_x.copy()
+            x, lr, t = best_x.copy(), 0.5 * lr, 0
+            m1, m2 = np.zeros_like(x), np.zeros_like(x)
             continue
         if val < best_f:
             best_x, best_f = x.copy(), val
         if progress is not None and it % every == 0:
             progress(f"  iteration {it}/{maxiter}: objective {val:.5g} (best {best_f:.5g})")
+        t += 1
         m1 = 0.9 * m1 + 0.1 * grad
         m2 = 0.999 * m2 + 0.001 * grad * grad
-        x = x - step * (m1 / (1 - 0.9**it)) / (np.sqrt(m2 / (1 - 0.999**it)) + 1e-12)
+        x = x - lr * (m1 / (1 - 0.9**t)) / (np.sqrt(m2 / (1 - 0.999**t)) + 1e-12)
     return Minimum(best_x, best_f, first, maxiter)
 
 
@@ -260,9 +270,9 @@ class ModelBasedResult:
     wall_time_s: float
 
     def summary(self) -> dict[str, Any]:
-        """JSON-ready numbers: per round the fit's residual, the held-out residual of the
-        previous fit on the new experiments, the objective, the iterations and the measured
-        share of experiments within ``r_x`` after ``T_p``."""
+        """JSON-ready numbers: per round the fit's residual, its residual on the experiments
+        its policy then led to (held out), the objective, the iterations and the measured
+        share of those experiments within ``r_x`` after ``T_p``."""
         return {
             "weights": [float(v) for v in self.weights],
             "start_weights": [float(v) for v in self.start_weights],
@@ -270,6 +280,30 @@ class ModelBasedResult:
             "plant_time_s": self.plant_time,
             "wall_time_s": self.wall_time_s,
         }
+
+
+def excitation(
+    plant: ControlAffinePlant,
+    spec: Any,
+    radius: float,
+    u_bar: np.ndarray,
+    rng: np.random.Generator,
+) -> Any:
+    """The first round's data: ``spec.excitation_trajectories`` open-loop multi-sine
+    experiments from starts uniform in the ball of ``radius`` (no attack, no disturbance),
+    amplitude ``spec.excitation_amplitude · min ū``
+    (:func:`ptirl.warmstart.data.collect_excitation_data`)."""
+    dt = spec.dt
+    return collect_excitation_data(
+        plant,
+        sample_ball(spec.excitation_trajectories, plant.n_state, radius, rng),
+        dt=dt,
+        n_steps=round(spec.excitation_horizon / dt),
+        amplitude=spec.excitation_amplitude * float(u_bar.min()),
+        seed=int(rng.integers(2**31)),
+        u_bar=u_bar,
+        freq_band=(float(spec.excitation_band[0]), float(spec.excitation_band[1])),
+    )
 
 
 def model_based_search(
@@ -300,17 +334,7 @@ def model_based_search(
     horizon = n_steps * dt
     g, k = plant.input_map, plant.disturbance_map  # the known maps
 
-    X0 = sample_ball(spec.excitation_trajectories, n, radius, rng)
-    ex = collect_excitation_data(
-        plant,
-        X0,
-        dt=dt,
-        n_steps=round(spec.excitation_horizon / dt),
-        amplitude=spec.excitation_amplitude * float(u_bar.min()),
-        seed=int(rng.integers(2**31)),
-        u_bar=u_bar,
-        freq_band=tuple(spec.excitation_band),
-    )
+    ex = excitation(plant, spec, radius, u_bar, rng)
     data: list[tuple[np.ndarray, np.ndarray]] = [(ex.X, ex.U)]
     plant_time = ex.duration
     progress(
@@ -359,9 +383,9 @@ def model_based_search(
             "measured_share": deadline_share(Xr, dt, deadline, r_x),
         }
         progress(
-            f"model-based round {r + 1}/{spec.rounds}: fit residual {row['fit_residual']:.3g} "
-            f"(held out {row['held_out_residual']:.3g}), objective {row['objective']:.5g} in "
-            f"{row['iterations']} iterations; on the plant {row['measured_share']:.0%} of "
+            f"model-based round {r + 1}/{spec.rounds}: fit residual {fit.residual:.3g} "
+            f"(held out {row['held_out_residual']:.3g}), objective {sol.fun:.5g} in "
+            f"{sol.nit} iterations; on the plant {row['measured_share']:.0%} of "
             f"{spec.rollouts} experiments within r_x after T_p"
         )
         data.append((Xr, Ur))

@@ -349,6 +349,14 @@ def signal_loop_program(
     return n_steps, loop
 
 
+def deadline_term(xs: jax.Array, k0: int, r_x: float, beta: float, dt: float) -> jax.Array:
+    """``β ∫_{T_p}^H log(1 + ‖x‖²/r_x²) dt`` by the rectangle rule over the samples
+    ``xs[k0:]`` (``k0 = deadline_sample(T_p, dt)``): the promise ``‖x(t)‖ ≤ r_x`` for
+    ``t ≥ T_p`` priced by the relative miss."""
+    z = jnp.linalg.norm(xs[k0:], axis=1) / r_x
+    return beta * jnp.sum(jnp.log1p(z * z)) * dt
+
+
 def deadline_sample(deadline: float, dt: float) -> int:
     """Index of the first sample at ``t ≥ deadline`` on the grid ``t_k = k dt``."""
     return math.ceil(deadline / dt - 1e-9)
@@ -394,12 +402,12 @@ def closed_loop_costs(
         check_positive("deadline", deadline)
         check_positive("r_x", r_x)
         k0 = deadline_sample(deadline, dt)
-    if k0 <= n_steps:  # else no term, or the experiments end before the deadline
+    if k0 <= n_steps and r_x is not None:  # else no term, or the experiments end before T_p
+        radius = r_x
 
         def one(w: jax.Array, x0: jax.Array) -> jax.Array:
             xs, _, cost = closed_loop(w, x0)
-            z = jnp.linalg.norm(xs[k0:], axis=1) / r_x
-            return cost + beta * jnp.sum(jnp.log1p(z * z)) * dt
+            return cost + deadline_term(xs, k0, radius, beta, dt)
 
     else:
 

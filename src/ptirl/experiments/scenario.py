@@ -215,8 +215,19 @@ class BasisSpec(BaseModel):
         description="extra cones √(s_i² + ε²) − ε of the sliding variables s_i = v_i + c q_i "
         "(state = (q, v), halves), c = factor · ln(R/r_x)/T_X with R = learner.bank.radius and "
         "T_X the deadline's state phase: a switching surface that reaches r_x from R within "
-        "T_X; one pair of cones per factor (e.g. [1.0, 2.0]); ε = norm_eps; default none",
+        "T_X; n/2 cones per factor (e.g. [1.0, 2.0]), distinct factors; ε = norm_eps; default "
+        "none",
     )
+
+    @field_validator("sliding_factors")
+    @classmethod
+    def _distinct_factors(cls, v: list[float]) -> list[float]:
+        if len(set(v)) != len(v):
+            raise ValueError(
+                f"sliding_factors = {v}: the factors must differ (equal ones give "
+                "equal basis functions)"
+            )
+        return v
 
 
 class NoWarmStartSpec(BaseModel):
@@ -620,9 +631,18 @@ class Scenario(BaseModel):
                 "(the search's experiments run before the online run, like the bank)"
             )
         if isinstance(lrn.search, ModelBasedSpec):
-            lo, hi = lrn.search.excitation_band
+            ms = lrn.search
+            lo, hi = ms.excitation_band
             if lo > hi:
                 problems.append(f"learner.search.excitation_band = ({lo:g}, {hi:g}): need lo <= hi")
+            if len(set(ms.model_degrees)) != len(ms.model_degrees):
+                problems.append(
+                    f"learner.search.model_degrees = {ms.model_degrees}: the degrees must differ"
+                )
+            for key in ("tail", "excitation_horizon"):
+                problems += _whole_steps(
+                    f"learner.search.{key}", getattr(ms, key), "learner.search.dt", ms.dt
+                )
         if isinstance(lrn.search, FiniteDifferenceSpec):
             problems += _whole_steps(
                 "learner.search.horizon",
@@ -658,7 +678,8 @@ def basis_size_of(basis: Any, x0: Any = None) -> int | None:
         size = sum(math.comb(n_state + d - 1, d) for d in set(spec.degrees))
     else:
         size = spec.n_rbf
-    return size + len(spec.norm_powers)
+    # the sliding cones: n/2 per factor (an odd n is refused when the basis is built)
+    return size + len(spec.norm_powers) + len(spec.sliding_factors) * (n_state // 2)
 
 
 def _largest_eigenvalue(weight: list[float] | Matrix) -> float:

@@ -39,6 +39,7 @@ from ptirl.experiments.build import (
     build_game,
     design_for,
     scenario_controller,
+    sliding_slope,
 )
 from ptirl.experiments.metrics import assumed_bound
 from ptirl.experiments.protocol import (
@@ -247,8 +248,12 @@ WARM_START_INDEPENDENT: dict[str, tuple[str, ...]] = {
 
 def warm_start_key(sc: Scenario) -> str:
     """A fingerprint of everything the warm start of ``sc`` depends on (JSON text): the
-    scenario without the fields of :data:`WARM_START_INDEPENDENT`."""
+    scenario without the fields of :data:`WARM_START_INDEPENDENT`, with the slope of the
+    sliding cones (``basis.sliding_factors``) in it, which reads the bank radius, ``r_x`` and
+    the deadline."""
     data = sc.model_dump(mode="json")
+    if sc.basis.sliding_factors:
+        data["basis"]["sliding_slope"] = sliding_slope(sc)
     for section, names in WARM_START_INDEPENDENT.items():
         target = data
         for part in section.split(".") if section else ():
@@ -620,13 +625,18 @@ class ModelBasedSearch(Stage):
         sc, spec, built = ctx.scenario, self.spec, ctx.built
         plant, m, s = built.plant, built.plant.n_input, built.plant.n_disturbance
         # the training signals within the design's bounds ā, d̄ (none where no bound is known)
-        signals = [
-            model_based.RandomSignals(nominal_signal(dim, paper), assumed_bound(sc, key)[0] or 0.0)
-            for key, dim, paper in (
-                ("attack_bound", m, PaperAttack),
-                ("disturbance_bound", s, PaperDisturbance),
-            )
-        ]
+        signals = []
+        for key, dim, paper in (
+            ("attack_bound", m, PaperAttack),
+            ("disturbance_bound", s, PaperDisturbance),
+        ):
+            bound = assumed_bound(sc, key)[0]
+            if bound is None:
+                ctx.say(
+                    f"model-based search: signals.{key} is unset for a user's signal: the "
+                    "training draws have none; declare the bound to train against it"
+                )
+            signals.append(model_based.RandomSignals(nominal_signal(dim, paper), bound or 0.0))
         ctx.say(
             f"model-based search: {spec.rounds} rounds, {spec.starts} training draws on the "
             f"learned model, deadline term {spec.deadline_weight:g} over "

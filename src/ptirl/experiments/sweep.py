@@ -470,7 +470,10 @@ def load_sweep(source: str, overrides: dict[str, Any] | None = None) -> SweepSpe
         scenario = validate_scenario(data, source=source)
     search = "min_deadline" in overrides or "min_deadline" in table
     md = {**table.get("min_deadline", {}), **overrides.pop("min_deadline", {})}
+    init = overrides.pop("initial_states", None)
     merged = {**table, **{k: v for k, v in overrides.items() if v is not None}}
+    if init:  # the flags' keys over the file's [sweep.initial_states] table, key by key
+        merged["initial_states"] = {**table.get("initial_states", {}), **init}
     if search:
         merged["min_deadline"] = md
     try:
@@ -801,7 +804,8 @@ def draw_runs(spec: SweepSpec, n: int, radii: Sequence[float] | None, key: int) 
     seeds = np.random.SeedSequence([spec.seed, key]).spawn(3)
     init = spec.initial_states
     if radii is not None:
-        init = init.model_copy(update={"sampling": "shells", "radii": list(radii)})
+        sampling = "balls" if init.sampling == "balls" else "shells"
+        init = init.model_copy(update={"sampling": sampling, "radii": list(radii)})
     x0, radius = sample_initial_states(
         init, n, n_state, sc.simulation.omega_radius, np.random.default_rng(seeds[0])
     )

@@ -3,9 +3,12 @@
 
 :func:`data_protocol` runs :func:`ptirl.experiments.stages.stages_for` of the scenario (the
 bank as :class:`~ptirl.experiments.stages.SharedBank` in the shared protocol), so every
-option of the scenario's ``[learner]`` works in a sweep as in ``ptirl run``, except a stage
-that leaves a policy acting in the online run (:func:`sweep_problem`), which the batched
-loop does not carry: :class:`~ptirl.experiments.sweep.SweepSpec` refuses it at validation.
+option of the scenario's ``[learner]`` works in a sweep as in ``ptirl run``. A searched
+policy acting for the whole run is carried (:func:`frozen_policy`); a stage that leaves
+another policy acting in the online run (:func:`sweep_problem`: the Koopman policy, a search
+handing over at a time) is not, and :class:`~ptirl.experiments.sweep.SweepSpec` refuses it at
+validation. In the shared protocol a carried policy is the one found at the scenario's own
+deadline, applied at every deadline of the grid; ``"per-deadline"`` searches at each.
 """
 
 from __future__ import annotations

@@ -90,6 +90,11 @@ def integral_windows(
         flat = jnp.asarray(X.reshape(-1, n))
         psi = np.asarray(feats(flat)).reshape(T, K1, -1)
         G = np.asarray(gmap(flat)).reshape(T, K1, n, -1)
+        if G.shape[3] != U.shape[2]:
+            raise ValueError(
+                f"trajectories: inputs of width {U.shape[2]} for an input map g with "
+                f"{G.shape[3]} columns"
+            )
         gu = 0.5 * (
             np.einsum("tkij,tkj->tki", G[:, :-1], U) + np.einsum("tkij,tkj->tki", G[:, 1:], U)
         )

@@ -31,7 +31,7 @@ class LearnedPlant(ControlAffinePlant):
     Parameters
     ----------
     fit : DriftFit
-    input_map, disturbance_map : callables ``x ↦ (n, m)`` and ``x ↦ (n, s)``
+    known_input_map, known_disturbance_map : callables ``x ↦ (n, m)`` and ``x ↦ (n, s)``
         The known maps (JAX-traceable), as the controller receives them.
     n_state, n_input, n_disturbance : int
     """

@@ -40,6 +40,7 @@ __all__ = [
     "PROTOCOLS",
     "QUICK_IC_LEVELS",
     "QUICK_LEARNER",
+    "QUICK_MODEL_BASED",
     "QUICK_PI_ROUNDS",
     "QUICK_POLICY_MAXITER",
     "QUICK_REFERENCE_MAXITER",
@@ -325,6 +326,8 @@ MULTI_IC_PROTOCOLS = (HEADLINE_PROTOCOL, "deadline-search", DEADLINE_PROTOCOL)
 QUICK_LEARNER = {"bank": {"windows": 250}, "warm_start": {"rounds": 1}}
 QUICK_PI_ROUNDS = 1
 QUICK_SEARCH_ITERATIONS = 8
+#: ``--quick``'s smaller model-based protocol (training draws, experiments per round).
+QUICK_MODEL_BASED = {"starts": 8, "rollouts": 4, "excitation_trajectories": 8}
 QUICK_SIMULATION = {"horizon": 10.0, "dt": 2e-3}
 
 #: Design variants run by ``--variants`` at ``T_p = 2.2`` (PT-IRL, nominal x0):
@@ -408,13 +411,18 @@ def scenario_for(deadline: float, protocol: str, *, quick: bool = False, seed: i
     data = merged(data, {"learner": PROTOCOLS[protocol].learner})
     data["basis"].update(PROTOCOLS[protocol].basis)
     if quick:
-        data = merged(data, {"learner": QUICK_LEARNER})
+        quick_learner = dict(QUICK_LEARNER)
+        if data["learner"]["warm_start"]["kind"] != "quadratic-pi":  # no rounds to cut
+            quick_learner.pop("warm_start")
+        data = merged(data, {"learner": quick_learner})
         if "bank" in PROTOCOLS[protocol].learner:  # the protocol's own bank size stays
             data = merged(data, {"learner": {"bank": PROTOCOLS[protocol].learner["bank"]}})
         if data["learner"]["policy_iterations"] > 0:
             data["learner"]["policy_iterations"] = QUICK_PI_ROUNDS
         if data["learner"]["search"]["kind"] != "none":
             data["learner"]["search"]["iterations"] = QUICK_SEARCH_ITERATIONS
+        if data["learner"]["search"]["kind"] == "model-based":
+            data["learner"]["search"].update(QUICK_MODEL_BASED)
         data["simulation"].update(QUICK_SIMULATION)
     return Scenario.model_validate(data)
 
