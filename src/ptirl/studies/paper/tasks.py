@@ -48,7 +48,14 @@ from ptirl.experiments.runner import (
     run_key,
     run_prepared,
 )
-from ptirl.experiments.scenario import FiniteDifferenceSpec, KoopmanSpec, NoWarmStartSpec, Scenario
+from ptirl.experiments.scenario import (
+    FiniteDifferenceSpec,
+    KoopmanSpec,
+    ModelBasedSpec,
+    NoWarmStartSpec,
+    QuadraticPISpec,
+    Scenario,
+)
 from ptirl.studies.paper.certificates import certificate_check
 from ptirl.studies.paper.claims import (
     finite,
@@ -209,11 +216,19 @@ def _emitter(progress: Progress | None) -> Progress:
     return progress or (lambda msg: None)
 
 
+def _reusable(sc: Scenario, warm: WarmStart | None) -> WarmStart | None:
+    """The shared warm start for a protocol that has one (``quadratic-pi``), else ``None``
+    (the ``model-based`` protocol starts without)."""
+    return warm if isinstance(sc.learner.warm_start, QuadraticPISpec) else None
+
+
 def _applies_fixed_policy(sc: Scenario) -> bool:
     """True when a fixed policy acts for the whole run (the searched one), so the frozen-critic
     run would repeat the online run."""
     lrn = sc.learner
-    return isinstance(lrn.search, FiniteDifferenceSpec) and lrn.search.until is None
+    return (
+        isinstance(lrn.search, FiniteDifferenceSpec | ModelBasedSpec) and lrn.search.until is None
+    )
 
 
 def deadline_task(
@@ -254,7 +269,9 @@ def deadline_task(
         else:
             say(f"{tag}, {protocol}: data protocol")
             prep = prepare_scenario(
-                sc, progress=_prefixed(say, f"{tag}, {protocol}:   "), warm_start=warm
+                sc,
+                progress=_prefixed(say, f"{tag}, {protocol}:   "),
+                warm_start=_reusable(sc, warm),
             )
             preps[key] = (protocol, prep)
         warm = warm or prep.reusable_warm_start
@@ -440,7 +457,9 @@ def _baseline(
             say(f"{label}, {protocol}: its own data protocol (λx = {sc.game.lambda_x:g})")
             try:
                 prep = prepare_scenario(
-                    sc, progress=_prefixed(say, f"{label}, {protocol}:   "), warm_start=warm
+                    sc,
+                    progress=_prefixed(say, f"{label}, {protocol}:   "),
+                    warm_start=_reusable(sc, warm),
                 )
             except (ValueError, RuntimeError) as exc:  # e.g. an uninformative stack
                 reason = " ".join(str(exc).split())
