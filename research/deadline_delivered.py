@@ -100,6 +100,10 @@ def _share(norms, dt, deadline, r_x):
     return float(np.mean(inside))
 
 
+def _seconds(t):
+    return "— (most runs never enter r_x)" if t is None else f"{t:.3g} s"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the study with the options ``argv`` (default: ``sys.argv[1:]``); 0 when done."""
     args = parser().parse_args(argv)
@@ -132,13 +136,17 @@ def main(argv: list[str] | None = None) -> int:
         row = {
             "T_p": T_p,
             "compliance": stats["fraction_meets_deadline"],
-            "median_entry_time": float(np.nanmedian(entry)),
+            "median_entry_time": float(np.median(entry))
+            if np.all(np.isfinite(entry))
+            else (
+                float(np.nanmedian(entry)) if 2 * np.sum(np.isfinite(entry)) > len(entry) else None
+            ),
             "never_entered": int(np.sum(~np.isfinite(entry))),
             "sweep_wall_s": time.perf_counter() - t0,
         }
         print(
             f"T_p = {T_p:g} s: compliance {row['compliance']:.1%} of {args.n_runs}, median "
-            f"entry {row['median_entry_time']:.3g} s",
+            f"entry {_seconds(row['median_entry_time'])}",
             flush=True,
         )
         # the protocol the sweep ran (kept for the process: reused, not redone)

@@ -460,9 +460,11 @@ def test_quick_report_shows_the_model_based_references(
         "learned-policy-cost",
         "learned-policy-cost",
         "learned-policy-cost",
+        "learned-policy-cost",
     ]
-    # the critic's basis, + 2 norms; the learned policies of the four protocols
-    assert [r["basis_size"] for r in rows[2:]] == [10, 12, 10, 10, 10, 10]
+    # the critic's basis, + 2 norms; the learned policies of the five protocols (the
+    # model-based one on its basis with the norms and the sliding cones)
+    assert [r["basis_size"] for r in rows[2:]] == [10, 12, 10, 10, 10, 10, 16]
     # the open-loop optimum of ‖x(2.2)‖ converges within the quick iteration budget and shows
     # that the deadline is physically feasible with |u| < ū
     assert rows[0]["converged"]
@@ -591,7 +593,7 @@ def test_quick_writes_every_figure_as_png_and_pdf(
 ) -> None:
     out, report, _ = quick_run
     others = [p for p in report["claims_by_protocol"] if p != report["headline_protocol"]]
-    multi = ["multi_ic_norms_deadline-search"]
+    multi = ["multi_ic_norms_deadline-search", "multi_ic_norms_model-based"]
     apart = [f"methods_{kind}_{p}" for p in others for kind in ("norms", "controls")]
     for stem in (*FIGURES, *multi, *apart):
         for ext in ("png", "pdf"):
@@ -702,7 +704,8 @@ def test_a_quick_run_at_another_seed_changes_the_data_and_nothing_else(
     # the same table of runs, with other data: the seed draws the banks, the probing signal
     # and the searches' starts
     key = ("protocol", "method", "deadline", "ic")
-    runs0 = {tuple(r[k] for k in key): r for r in report0["runs"]}
+    # (the fixture's run has the --model-based protocol as well; this one has not)
+    runs0 = {tuple(r[k] for k in key): r for r in report0["runs"] if r["protocol"] != "model-based"}
     runs1 = {tuple(r[k] for k in key): r for r in report1["runs"]}
     assert set(runs0) == set(runs1)
     moved = [k for k in runs0 if runs0[k]["weight_change"] != runs1[k]["weight_change"]]
