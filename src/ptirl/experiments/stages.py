@@ -620,7 +620,7 @@ class ModelBasedSearch(Stage):
 
     def run(self, ctx: Context) -> Context:
         """The context after this step (see the class docstring)."""
-        from ptirl.experiments import model_based  # its own imports are heavy (SciPy)
+        from ptirl.experiments import model_based  # imports SciPy (through the references)
 
         sc, spec, built = ctx.scenario, self.spec, ctx.built
         plant, m, s = built.plant, built.plant.n_input, built.plant.n_disturbance
