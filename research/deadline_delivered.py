@@ -27,9 +27,8 @@ import numpy as np
 
 import ptirl
 from ptirl.experiments import build
-from ptirl.experiments.metrics import assumed_bound
 from ptirl.experiments.model_based import (
-    RandomSignals,
+    bounded_signals,
     deadline_runs,
     optimise_policy,
     training_draws,
@@ -39,8 +38,6 @@ from ptirl.experiments.references import lqr_weights
 from ptirl.experiments.scenario import updated
 from ptirl.experiments.sweep import draw_runs
 from ptirl.experiments.sweep_protocol import data_protocol
-from ptirl.experiments.sweep_sampling import nominal_signal
-from ptirl.signals import PaperAttack, PaperDisturbance
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -76,13 +73,7 @@ def _ceiling(sc, n_runs_draws, horizon, dt):
     """The same objective optimised on the true plant (uses f), its held-out ‖x(t)‖."""
     built = build.build_scenario(sc)
     plant, basis, game, spec = built.plant, built.basis, built.game, sc.learner.search
-    signals = [
-        RandomSignals(nominal_signal(dim, paper), assumed_bound(sc, key)[0] or 0.0)
-        for key, dim, paper in (
-            ("attack_bound", plant.n_input, PaperAttack),
-            ("disturbance_bound", plant.n_disturbance, PaperDisturbance),
-        )
-    ]
+    *signals, _ = bounded_signals(sc, plant.n_input, plant.n_disturbance)
     rng = np.random.default_rng(sc.seed + 1)
     draws = training_draws(spec, plant.n_state, sc.learner.bank.radius, *signals, rng)
     w0 = lqr_weights(plant, basis, game)

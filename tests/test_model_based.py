@@ -54,6 +54,12 @@ def _excitation(plant, n=8, seed=0, dt=1e-3, steps=1500):
     return [(ex.X, ex.U)]
 
 
+def _cubic_fit(plant, radius):
+    """The cubic-feature fit of ``plant``'s excitation data, trusted in ``‖x‖ <= radius``."""
+    feats = PolynomialBasis(2, degrees=(1, 2, 3))
+    return fit_drift(feats, plant.input_map, _excitation(plant), dt=1e-3, radius=radius)
+
+
 # --------------------------------------------------------------------------- the drift fit
 
 
@@ -96,13 +102,7 @@ def test_windows_subtract_the_known_input_exactly_for_a_linear_plant() -> None:
 
 def test_the_model_is_held_at_the_boundary_of_its_ball() -> None:
     plant = CubicPlant()
-    fit = fit_drift(
-        PolynomialBasis(2, degrees=(1, 2, 3)),
-        plant.input_map,
-        _excitation(plant),
-        dt=1e-3,
-        radius=1.5,
-    )
+    fit = _cubic_fit(plant, radius=1.5)
     far = jnp.array([30.0, -40.0])
     edge = far * (1.5 / 50.0)
     np.testing.assert_allclose(fit.drift(far), fit.drift(edge), rtol=1e-12)
@@ -124,13 +124,7 @@ def test_fit_refuses_too_few_windows_and_bad_shapes() -> None:
 
 def test_learned_plant_has_the_fit_and_the_known_maps() -> None:
     plant = CubicPlant()
-    fit = fit_drift(
-        PolynomialBasis(2, degrees=(1, 2, 3)),
-        plant.input_map,
-        _excitation(plant),
-        dt=1e-3,
-        radius=10.0,
-    )
+    fit = _cubic_fit(plant, radius=10.0)
     model = LearnedPlant(fit, plant.input_map, plant.disturbance_map, 2, 1, 1)
     x = jnp.array([0.4, -0.1])
     np.testing.assert_array_equal(model.drift(x), fit.drift(x))

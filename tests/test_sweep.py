@@ -643,24 +643,16 @@ def load_sweep_from(sc: Scenario) -> SweepSpec:
         raise ValueError(f"invalid sweep: {format_validation_error(exc)}") from None
 
 
+def _searched(sc: Scenario, **search: Any) -> Scenario:
+    """``sc`` with a two-iteration finite-difference search of 0.5 s experiments."""
+    tiny = {"kind": "finite-difference", "iterations": 2, "starts": 2, "horizon": 0.5, "dt": 0.01}
+    return updated(sc, {"learner": {"search": {**tiny, **search}}})
+
+
 def test_sweep_runs_the_policy_search_handed_to_the_critic_at_t0(small: Scenario) -> None:
     """The search with ``until = 0``: the sweep folds the same stages as ``ptirl run``, so
     its bank and weights are the preparation's, bit for bit."""
-    sc = updated(
-        small,
-        {
-            "learner": {
-                "search": {
-                    "kind": "finite-difference",
-                    "iterations": 2,
-                    "starts": 2,
-                    "horizon": 0.5,
-                    "dt": 0.01,
-                    "until": 0.0,
-                }
-            }
-        },
-    )
+    sc = _searched(small, until=0.0)
     bank = data_protocol(sc, sc.design.deadline, shared=False, note=lambda msg: None)
     prep = R.prepare_scenario(sc)
     np.testing.assert_array_equal(bank.weights0, prep.weights)
@@ -674,20 +666,7 @@ def test_sweep_carries_a_searched_policy_acting_the_whole_run(small: Scenario) -
     """The search with ``until`` unset: the batched loop applies the searched weights for the
     whole run while the critic learns, so the per-deadline sweep's nominal run is
     ``ptirl run``'s."""
-    sc = updated(
-        small,
-        {
-            "learner": {
-                "search": {
-                    "kind": "finite-difference",
-                    "iterations": 2,
-                    "starts": 2,
-                    "horizon": 0.5,
-                    "dt": 0.01,
-                }
-            }
-        },
-    )
+    sc = _searched(small)
     spec = SweepSpec(
         scenario=sc,
         n_runs=1,

@@ -46,6 +46,7 @@ import jax.numpy as jnp
 
 from ptirl.basis import Basis, PolynomialBasis
 from ptirl.experiments.batch import SignalParams, multisine
+from ptirl.experiments.metrics import assumed_bound
 from ptirl.experiments.protocol import (
     deadline_sample,
     deadline_term,
@@ -53,18 +54,19 @@ from ptirl.experiments.protocol import (
     signal_loop_program,
 )
 from ptirl.experiments.references import lqr_weights
-from ptirl.experiments.sweep_sampling import sample_signal_params
+from ptirl.experiments.sweep_sampling import nominal_signal, sample_signal_params
 from ptirl.game import Game, saddle_policies
 from ptirl.learner.model import DriftFit, fit_drift, window_residual
 from ptirl.plants.base import ControlAffinePlant
 from ptirl.plants.learned import LearnedPlant
-from ptirl.signals import DecayingMultiSine
+from ptirl.signals import DecayingMultiSine, PaperAttack, PaperDisturbance
 from ptirl.warmstart.data import closed_loop_rollout, collect_excitation_data
 
 __all__ = [
     "Minimum",
     "ModelBasedResult",
     "RandomSignals",
+    "bounded_signals",
     "deadline_objective",
     "deadline_runs",
     "deadline_share",
@@ -91,6 +93,24 @@ class RandomSignals:
     def draw(self, n: int, rng: np.random.Generator) -> SignalParams:
         """``n`` draws (leading axis)."""
         return sample_signal_params(self, self.nominal, n, rng)  # type: ignore[arg-type]
+
+
+def bounded_signals(
+    sc: Any, n_input: int, n_disturbance: int
+) -> tuple[RandomSignals, RandomSignals, list[str]]:
+    """The training attack and disturbance of scenario ``sc``: random within the design's
+    bounds ā, d̄ (:func:`ptirl.experiments.metrics.assumed_bound`), and the keys whose bound is
+    unset (a user's signal: no draws of it)."""
+    out, unset = [], []
+    for key, dim, paper in (
+        ("attack_bound", n_input, PaperAttack),
+        ("disturbance_bound", n_disturbance, PaperDisturbance),
+    ):
+        bound = assumed_bound(sc, key)[0]
+        if bound is None:
+            unset.append(key)
+        out.append(RandomSignals(nominal_signal(dim, paper), bound or 0.0))
+    return out[0], out[1], unset
 
 
 def deadline_objective(

@@ -41,7 +41,6 @@ from ptirl.experiments.build import (
     scenario_controller,
     sliding_slope,
 )
-from ptirl.experiments.metrics import assumed_bound
 from ptirl.experiments.protocol import (
     admissibility,
     build_stack,
@@ -59,7 +58,6 @@ from ptirl.experiments.scenario import (
     QuadraticPISpec,
     Scenario,
 )
-from ptirl.experiments.sweep_sampling import nominal_signal
 from ptirl.game import Game
 from ptirl.learner import (
     IRLController,
@@ -71,7 +69,6 @@ from ptirl.learner import (
 from ptirl.learner.critic import CriticLaw
 from ptirl.learner.search import measured_cost_search
 from ptirl.plants.base import ControlAffinePlant
-from ptirl.signals import PaperAttack, PaperDisturbance
 
 __all__ = [
     "WARM_START_INDEPENDENT",
@@ -624,19 +621,12 @@ class ModelBasedSearch(Stage):
 
         sc, spec, built = ctx.scenario, self.spec, ctx.built
         plant, m, s = built.plant, built.plant.n_input, built.plant.n_disturbance
-        # the training signals within the design's bounds ā, d̄ (none where no bound is known)
-        signals = []
-        for key, dim, paper in (
-            ("attack_bound", m, PaperAttack),
-            ("disturbance_bound", s, PaperDisturbance),
-        ):
-            bound = assumed_bound(sc, key)[0]
-            if bound is None:
-                ctx.say(
-                    f"model-based search: signals.{key} is unset for a user's signal: the "
-                    "training draws have none; declare the bound to train against it"
-                )
-            signals.append(model_based.RandomSignals(nominal_signal(dim, paper), bound or 0.0))
+        attacks, disturbances, unset = model_based.bounded_signals(sc, m, s)
+        for key in unset:
+            ctx.say(
+                f"model-based search: signals.{key} is unset for a user's signal: the "
+                "training draws have none; declare the bound to train against it"
+            )
         ctx.say(
             f"model-based search: {spec.rounds} rounds, {spec.starts} training draws on the "
             f"learned model, deadline term {spec.deadline_weight:g} over "
@@ -651,8 +641,8 @@ class ModelBasedSearch(Stage):
             r_x=sc.simulation.r_x,
             radius=sc.learner.bank.radius,
             model_radius=sc.simulation.omega_radius,
-            attacks=signals[0],
-            disturbances=signals[1],
+            attacks=attacks,
+            disturbances=disturbances,
             rng=ctx.rng,
             progress=ctx.say,
         )
