@@ -439,10 +439,15 @@ def test_quick_runs_respect_the_bound_and_cover_the_table(
         }
     cert = report["certificates"]
     assert set(cert) == {"2.2", "10.0"}
-    for c in cert.values():
+    # the headline's certificates, and the deadline protocol's beside them
+    by_protocol = report["certificates_by_protocol"]
+    assert set(by_protocol) == {"warm-start", "model-based"}
+    assert by_protocol["warm-start"] == cert
+    for c in [*cert.values(), *by_protocol["model-based"].values()]:
         assert "critic" in c
         assert "estimates" in c
         assert c["estimates"]["eps_Hm"] >= 0.0
+    assert set(by_protocol["model-based"]) == {"2.2", "10.0"}
 
 
 @pytest.mark.slow

@@ -19,6 +19,7 @@ from ptirl.experiments.scenario import BUILTIN, FiniteDifferenceSpec, Scenario, 
 __all__ = [
     "BASELINES",
     "BASELINE_DEADLINE",
+    "CERTIFIED_PROTOCOLS",
     "DEADLINES",
     "DEADLINE_PROTOCOL",
     "DEADLINE_TASK_GROUPS",
@@ -316,6 +317,10 @@ HEADLINE_PROTOCOL = "warm-start"
 #: the deadline (issue 21): its claims 3 and 7 and the promise ‖x(t)‖ ≤ r_x for t ≥ T_p are
 #: the product's; the headline stays the paper's reference row.
 DEADLINE_PROTOCOL = "model-based"
+#: The protocols whose nominal runs get the certificates next to what happened (the headline's,
+#: and the deadline protocol's, whose residual the design change should shrink); one each
+#: costs a compilation, so not every protocol has one.
+CERTIFIED_PROTOCOLS = (HEADLINE_PROTOCOL, DEADLINE_PROTOCOL)
 #: The protocols whose PT-IRL runs also start from every level of :data:`IC_LEVELS` (the
 #: multi-initial-condition test, claims 5 and 6): the headline, and ``deadline-search``, the
 #: variant that meets claim 3, so that claims 3, 4 and 5 are scored on one protocol. At

@@ -41,7 +41,9 @@ class Reproduction:
     weights: dict[str, dict[float, dict[str, Any]]]
     claims: dict[str, list[dict[str, Any]]]
     design_numbers: list[dict[str, Any]]
-    certificates: dict[float, dict[str, Any]]
+    #: The certificates next to the nominal run, per protocol (those of
+    #: :data:`~.config.CERTIFIED_PROTOCOLS` that ran) and deadline.
+    certificates: dict[str, dict[float, dict[str, Any]]]
     variants: list[dict[str, Any]]
     settings: dict[str, Any]
     wall_time_s: float
@@ -86,7 +88,12 @@ class Reproduction:
             "all_runs_respect_u_bound": all(r.row["u_bound_respected"] for r in self.records),
             "stacks": {p: {str(d): v for d, v in s.items()} for p, s in self.stacks.items()},
             "critic": {p: {str(d): v for d, v in s.items()} for p, s in self.weights.items()},
-            "certificates": {str(d): v for d, v in self.certificates.items()},
+            "certificates": {
+                str(d): v for d, v in self.certificates.get(self.headline, {}).items()
+            },
+            "certificates_by_protocol": {
+                p: {str(d): v for d, v in c.items()} for p, c in self.certificates.items()
+            },
             "variants": self.variants,
             "references": self.references,
         }

@@ -232,11 +232,13 @@ def _certificate_lines(cert: Mapping[str, Any]) -> list[str]:
 
 
 def _certificates_section(repro: Reproduction) -> list[str]:
-    out = ["## Certificates next to what happened (headline protocol, PT-IRL, nominal x0)\n"]
-    for d, cert in sorted(repro.certificates.items()):
-        out.append(f"### T_p = {d:g} s\n")
-        out += _certificate_lines(cert)
-        out.append("")
+    out = ["## Certificates next to what happened (PT-IRL, nominal x0)\n"]
+    for protocol in repro.protocols:
+        for d, cert in sorted(repro.certificates.get(protocol, {}).items()):
+            role = " (headline)" if protocol == repro.headline else ""
+            out.append(f"### `{protocol}`{role}, T_p = {d:g} s\n")
+            out += _certificate_lines(cert)
+            out.append("")
     out.append(
         "A certificate is *vacuous* when its radius is at least the scale it should shrink (r_x ≥ "
         "‖x0‖, r_W ≥ ‖W(end)‖) and *violated* when the run leaves it.\n"

@@ -262,7 +262,14 @@ def _assemble(
         p: {d: per_deadline[d]["weights"][p] for d in DEADLINES if p in per_deadline[d]["weights"]}
         for p in protocols
     }
-    certificates = {d: per_deadline[d]["certificate"] for d in DEADLINES}
+    certificates = {
+        p: {
+            d: per_deadline[d]["certificates"][p]
+            for d in DEADLINES
+            if p in per_deadline[d]["certificates"]
+        }
+        for p in protocols
+    }
     timings: dict[str, float] = {}
     for d in DEADLINES:
         timings.update(per_deadline[d]["timings"])
@@ -277,7 +284,7 @@ def _assemble(
         "weights": weights,
         "claims": _claims(records, stacks, weights, protocols=protocols, quick=quick, seed=seed),
         "design_numbers": design_entries(designs),
-        "certificates": {d: c for d, c in certificates.items() if c is not None},
+        "certificates": {p: c for p, c in certificates.items() if c},
         "variants": _variant_rows(per_deadline, records, results[n_fixed:], protocols, seed),
         "settings": _settings(
             per_deadline,

@@ -66,6 +66,7 @@ from ptirl.studies.paper.claims import (
     weight_path_fraction,
 )
 from ptirl.studies.paper.config import (
+    CERTIFIED_PROTOCOLS,
     DEADLINES,
     HEADLINE_PROTOCOL,
     IC_LEVELS,
@@ -318,8 +319,8 @@ def deadline_task(
                 "w_initial": np.asarray(nominal.result.weights_initial).tolist(),
                 "w_final": np.asarray(tr.weights[-1]).tolist(),
             }
-        if protocol == HEADLINE_PROTOCOL and nominal is not None:
-            out["certificate"] = certificate_check(prep, nominal.result)
+        if protocol in CERTIFIED_PROTOCOLS and nominal is not None:
+            out["certificates"][protocol] = certificate_check(prep, nominal.result)
         if math.isclose(deadline, 2.2) and nominal is not None and protocol in out["weights"]:
             say(f"{tag}, {protocol}: its learned policy on the references' closed-loop problem")
             out["learned_references"][protocol] = _learned_reference_row(
@@ -350,7 +351,7 @@ def _empty_deadline_result() -> dict[str, Any]:
         "records": [],
         "stacks": {},
         "weights": {},
-        "certificate": None,
+        "certificates": {},
         "frozen": [],
         "timings": {},
         "design": None,
@@ -379,9 +380,9 @@ def merge_deadline_parts(parts: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     for part in parts:
         out["records"] += part["records"]
         out["frozen"] += part["frozen"]
-        for key in ("stacks", "weights", "timings", "learned_references"):
+        for key in ("stacks", "weights", "certificates", "timings", "learned_references"):
             out[key].update(part[key])
-        for key in ("certificate", "design", "warm_start"):
+        for key in ("design", "warm_start"):
             if out[key] is None:
                 out[key] = part[key]
     return out
