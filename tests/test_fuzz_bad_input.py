@@ -1,7 +1,6 @@
 """A scripted fuzz of bad inputs (issue 23, "Done when"): scenario files, command-line
 flags, signals and output directories. Each case must end with exit code 2 and exactly one
-error line on stderr (after ``ptirl run``'s "[ptirl] scenario ..." announcement, if any), no
-traceback, before any data is collected or simulated, with every file
+error line on stderr (no progress line before it), no traceback, before any data is collected or simulated, with every file
 of the working directory as it was (nothing written, nothing removed)."""
 
 from __future__ import annotations
@@ -359,8 +358,8 @@ def test_a_bad_input_is_refused_in_one_line_before_any_work(
     out, err = capsys.readouterr()
     assert "Traceback" not in out + err
     assert code == 2, (argv, out, err)
-    # one line of error; ``ptirl run`` may have announced its scenario ("[ptirl] ...") first
-    lines = [line for line in err.splitlines() if not line.startswith("[ptirl] ")]
+    # one line of error and nothing else: no progress line announced work before it
+    lines = err.splitlines()
     assert len(lines) == 1, err
     assert "error" in lines[0], err
     assert _snapshot(tmp_path) == before, "files written or removed"

@@ -135,13 +135,16 @@ def _run_run(args: argparse.Namespace) -> int:
 
     from ptirl.cli._signals import exit_code, stopped_by
     from ptirl.experiments.metrics import describe_verdict
+    from ptirl.experiments.build import check_scenario
     from ptirl.experiments.runner import RunInterrupted, run_scenario
     from ptirl.experiments.scenario import load_scenario
     from ptirl.results import ManifestStart, check_writable
 
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("runs") / scenario.name
-    # Before any work: a run of minutes must not end in "cannot write".
+    # Before any work and any progress line: a bad scenario is one error line, and a run of
+    # minutes must not end in "cannot write".
+    check_scenario(scenario)
     check_writable(out, force=args.force)
     manifest = ManifestStart(
         "run", {"scenario": scenario.model_dump(mode="json")}, seed=scenario.seed

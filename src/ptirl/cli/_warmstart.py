@@ -43,7 +43,7 @@ def _run_warmstart(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ptirl.experiments import runner
-    from ptirl.experiments.scenario import load_scenario, updated
+    from ptirl.experiments.scenario import load_scenario, merged, validate_scenario
     from ptirl.results import ManifestStart, check_writable, write_json, write_results
 
     sc = load_scenario(args.scenario)
@@ -51,6 +51,18 @@ def _run_warmstart(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("warmstart") / sc.name
     check_writable(out, force=args.force)
     radius = sc.learner.warm_start.radius if args.radius is None else args.radius
+    koopman = {
+        "kind": "koopman",
+        "radius": radius,
+        "trajectories": args.n_traj,
+        "horizon": args.horizon,
+        "proceed_without_certificate": args.proceed_without_certificate,
+    }
+    # the flags checked by the schema, before any work or progress line
+    sc_koopman = validate_scenario(
+        merged(sc.model_dump(), {"learner": {"warm_start": koopman}}),
+        source=f"{sc.name} with the command's flags",
+    )
     built = runner.build_scenario(sc)
     plant, basis = built.plant, built.basis
     game = runner.build_game(sc, plant, built.design.lambda_x)  # the design's λx
@@ -60,15 +72,8 @@ def _run_warmstart(args: argparse.Namespace) -> int:
         file=sys.stderr,
         flush=True,
     )
-    koopman = {
-        "kind": "koopman",
-        "radius": radius,
-        "trajectories": args.n_traj,
-        "horizon": args.horizon,
-        "proceed_without_certificate": args.proceed_without_certificate,
-    }
     ws = runner.koopman_for_scenario(
-        updated(sc, {"learner": {"warm_start": koopman}}),
+        sc_koopman,
         plant,
         basis,
         game,
