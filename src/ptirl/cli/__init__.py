@@ -141,10 +141,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(only=_requested_command(argv))
     args = parser.parse_args(argv)
+    from ptirl.cli._cache import compile_cache
     from ptirl.cli._signals import exit_code, stop_signals, stopped_by
 
     try:
-        with stop_signals():
+        with stop_signals(), compile_cache(args):
             return int(args.handler(args))
     except ValueError as exc:
         # One line whatever the message holds (keys and values from a file may hold breaks).

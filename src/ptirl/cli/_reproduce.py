@@ -7,6 +7,8 @@ import sys
 import time
 from typing import Any
 
+from ptirl.cli._cache import add_cache_flag
+
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """``ptirl reproduce [--out DIR] [--quick] [--variants] [--model-based] [--seed N] ...``."""
@@ -55,6 +57,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="worker processes (the two deadlines run in parallel) [default: min(2, CPUs)]",
     )
     p.add_argument("--force", action="store_true", help="overwrite an existing results directory")
+    add_cache_flag(p)
     p.set_defaults(handler=_run_reproduce)
     return p
 

@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ptirl.cli._cache import add_cache_flag
 from ptirl.results import EXPORT_FORMATS
 
 if TYPE_CHECKING:
@@ -46,6 +47,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="trajectory file: npz (NumPy, trajectory.npz), mat (MATLAB, trajectory.mat) or "
         "csv (trajectory/NAME.csv, one file per signal with a header row) [default: npz]",
     )
+    add_cache_flag(p)
     p.set_defaults(handler=_run_run)
     return p
 
@@ -134,8 +136,8 @@ def _run_run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from ptirl.cli._signals import exit_code, stopped_by
-    from ptirl.experiments.metrics import describe_verdict
     from ptirl.experiments.build import check_scenario
+    from ptirl.experiments.metrics import describe_verdict
     from ptirl.experiments.runner import RunInterrupted, run_scenario
     from ptirl.experiments.scenario import load_scenario
     from ptirl.results import ManifestStart, check_writable

@@ -10,6 +10,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ptirl.cli._cache import add_cache_flag
+
 #: ``--quick``: a small study that shows the whole pipeline in a few minutes.
 QUICK = {"n_runs": 16, "runs_per_radius": 8, "max_steps": 4}
 #: ``--quick``'s radii on the paper's Ω (radius 4); scaled to the scenario's Ω.
@@ -92,6 +94,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--trajectories", action="store_true", help="keep full trajectories (small)")
     p.add_argument("--force", action="store_true", help="overwrite an existing results directory")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    add_cache_flag(p)
     p.set_defaults(handler=_run_sweep)
     return p
 

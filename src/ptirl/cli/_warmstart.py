@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ptirl.cli._cache import add_cache_flag
+
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``ptirl warmstart``."""
@@ -35,6 +37,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="write the result even if the App. B certificate does not hold (it is reported)",
     )
+    add_cache_flag(p)
     p.set_defaults(handler=_run_warmstart)
     return p
 

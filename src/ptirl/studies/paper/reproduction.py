@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ptirl.compile_cache import compilation_cache
 from ptirl.design import DesignResult
 from ptirl.studies.paper.claims import design_entries, evaluate_claims
 from ptirl.studies.paper.config import (
@@ -41,7 +42,6 @@ from ptirl.studies.paper.config import (
 from ptirl.studies.paper.records import Reproduction, RunRecord
 from ptirl.studies.paper.tasks import (
     baselines_task,
-    compilation_cache,
     deadline_task,
     default_jobs,
     max_abs_gap,

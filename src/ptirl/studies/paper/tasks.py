@@ -8,9 +8,9 @@ BASELINE_DEADLINE warm start), the references (:func:`reference_task`) and the v
 two CPUs are available.
 
 Within one reproduction the compiled closed loops are reused through JAX's persistent
-compilation cache in a temporary directory (:func:`compilation_cache`, removed at the end),
-unless the user has set one already: the 12 s loops of one deadline differ only in their
-inputs.
+compilation cache (:func:`ptirl.compile_cache.compilation_cache`): the command's (the user's
+cache directory), or a temporary one removed at the end. The 12 s loops of one deadline
+differ only in their inputs.
 """
 
 from __future__ import annotations
@@ -19,9 +19,8 @@ import contextlib
 import dataclasses
 import math
 import os
-import tempfile
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import jax
@@ -89,7 +88,6 @@ from ptirl.studies.paper.records import RunRecord
 
 __all__ = [
     "baselines_task",
-    "compilation_cache",
     "deadline_task",
     "default_jobs",
     "max_abs_gap",
@@ -107,37 +105,6 @@ def _built(sc: Scenario) -> Any:
     from ptirl.experiments.runner import build_scenario
 
     return build_scenario(sc)
-
-
-@contextlib.contextmanager
-def compilation_cache(path: str | None = None) -> Iterator[str | None]:
-    """Reuse compiled loops within the reproduction: JAX's persistent compilation cache in
-    ``path`` (a new temporary directory when ``None``, removed at the end). A cache the user
-    has configured already is left alone (and yielded)."""
-    current = getattr(jax.config, "jax_compilation_cache_dir", None)
-    if current:
-        yield current
-        return
-    from jax.experimental.compilation_cache import compilation_cache as cc
-
-    keys = (
-        "jax_persistent_cache_min_compile_time_secs",
-        "jax_persistent_cache_min_entry_size_bytes",
-    )
-    old = {key: getattr(jax.config, key) for key in keys}
-    with contextlib.ExitStack() as stack:
-        if path is None:
-            path = stack.enter_context(tempfile.TemporaryDirectory(prefix="ptirl-jax-cache-"))
-        jax.config.update("jax_compilation_cache_dir", path)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-        try:
-            yield path
-        finally:
-            jax.config.update("jax_compilation_cache_dir", None)
-            for key, value in old.items():
-                jax.config.update(key, value)
-            cc.reset_cache()
 
 
 def _frozen(prep: PreparedScenario) -> PreparedScenario:

@@ -1,0 +1,28 @@
+"""``--no-cache``: the commands that compile use the persistent compilation cache of
+:mod:`ptirl.compile_cache` unless told not to."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+from typing import Any
+
+
+def add_cache_flag(parser: argparse.ArgumentParser) -> None:
+    """Give a command that compiles its ``--no-cache`` flag."""
+    parser.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="compile every program afresh: neither read nor write the compilation cache "
+        "($PTIRL_CACHE_DIR, else ~/.cache/ptirl/jax; it changes no number, only the time)",
+    )
+
+
+def compile_cache(args: argparse.Namespace) -> contextlib.AbstractContextManager[Any]:
+    """The cache for the command of ``args``: the user's, or none (``--no-cache``, or a
+    command that does not compile)."""
+    if not hasattr(args, "no_cache") or args.no_cache:
+        return contextlib.nullcontext()
+    from ptirl.compile_cache import compilation_cache, user_cache_dir
+
+    return compilation_cache(user_cache_dir())

@@ -1,0 +1,101 @@
+"""The persistent compilation cache of the commands (``ptirl.compile_cache``, ``--no-cache``):
+where it lives, that it is switched on and off around a command, and that it changes no
+number."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ptirl.cli import main
+from ptirl.compile_cache import compilation_cache, user_cache_dir
+
+SMALL = """
+name = "vl-cache"
+[plant]
+model = "vamvoudakis-lewis"
+[signals]
+attack = "zero"
+disturbance = "zero"
+[game]
+Qx = [1.0, 1.0]
+R = [1.0]
+T = [1.0]
+S = [1.0]
+gamma_a = 1e6
+gamma_d = 1e6
+u_bar = [1000.0]
+lambda_x = 0.0
+[design]
+deadline = 1.0
+stack_size = 20
+[learner]
+policy_iterations = 0
+initial_weights = [0.3, 0.0, 1.5]
+[learner.warm_start]
+kind = "none"
+[learner.bank]
+windows = 60
+radius = 1.0
+[simulation]
+x0 = [0.5, -0.5]
+horizon = 1.0
+omega_radius = 10.0
+"""
+
+
+def test_the_cache_directory_follows_the_environment(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("PTIRL_CACHE_DIR", str(tmp_path / "own"))
+    assert user_cache_dir() == tmp_path / "own"
+    monkeypatch.delenv("PTIRL_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert user_cache_dir() == tmp_path / "xdg" / "ptirl" / "jax"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert user_cache_dir() == tmp_path / "home" / ".cache" / "ptirl" / "jax"
+
+
+def test_the_cache_is_on_inside_the_block_and_off_after(tmp_path: Path) -> None:
+    assert not jax.config.jax_compilation_cache_dir
+    with compilation_cache(tmp_path / "c") as path:
+        assert path == str(tmp_path / "c")
+        assert jax.config.jax_compilation_cache_dir == path
+        # a program compiled inside is written to the cache
+        jax.jit(lambda x: jnp.sin(x) * 3.0 + x**2)(jnp.arange(5.0)).block_until_ready()
+        with compilation_cache(tmp_path / "other") as inner:  # a cache set already is kept
+            assert inner == path
+    assert not jax.config.jax_compilation_cache_dir
+    assert any((tmp_path / "c").iterdir())
+    assert not (tmp_path / "other").exists()
+
+
+def _run(tmp_path: Path, out: str, *flags: str) -> np.ndarray:
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SMALL, encoding="utf-8")
+    code = main(["run", str(scenario), "--out", str(tmp_path / out), "--no-figures", *flags])
+    assert code == 0
+    with np.load(tmp_path / out / "trajectory.npz") as data:
+        return np.concatenate([data[key].ravel() for key in sorted(data.files)])
+
+
+def test_run_fills_the_users_cache_unless_told_not_to_and_the_numbers_agree(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("PTIRL_CACHE_DIR", str(cache))
+    fresh = _run(tmp_path, "fresh", "--no-cache")
+    assert not cache.exists()
+    first = _run(tmp_path, "first")
+    entries = set(cache.iterdir())
+    assert entries  # the run's programs were written
+    again = _run(tmp_path, "again")  # read back from the cache
+    assert set(cache.iterdir()) == entries  # nothing new to compile
+    assert not jax.config.jax_compilation_cache_dir  # the command switched it off again
+    np.testing.assert_array_equal(first, fresh)
+    np.testing.assert_array_equal(again, fresh)
