@@ -51,6 +51,7 @@ nav:
           - ptirl.experiments: reference/api/experiments.md
           - ptirl.studies: reference/api/studies.md
           - ptirl.results: reference/api/results.md
+          - ptirl.compile_cache: reference/api/compile_cache.md
           - ptirl.plotting: reference/api/plotting.md
           - ptirl.cli: reference/api/cli.md
           - ptirl.gym_env: reference/api/gym_env.md

@@ -59,6 +59,7 @@ API_ORDER = (
     "ptirl.experiments",
     "ptirl.studies",
     "ptirl.results",
+    "ptirl.compile_cache",
     "ptirl.plotting",
     "ptirl.cli",
     "ptirl.gym_env",

@@ -21,6 +21,7 @@ UNSTABLE = (
 )
 
 
+@pytest.mark.slow
 def test_zero_weights_on_an_unstable_plant_are_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

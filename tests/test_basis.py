@@ -196,6 +196,7 @@ def test_jacobian_matches_central_differences(basis: Basis) -> None:
         np.testing.assert_allclose(got, _central_differences(basis, x), rtol=1e-7, atol=1e-8)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("basis", _bases(), ids=["poly24", "rbf20", "concat"])
 def test_vanishes_batches_and_jits(basis: Basis) -> None:
     check_vanishes_at_origin(basis)

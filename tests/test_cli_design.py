@@ -166,6 +166,7 @@ def test_config_precedence_and_layouts(tmp_path, capsys):
     assert load_design_parameters(None, deadline=4.0) == DesignParameters(deadline=4.0)
 
 
+@pytest.mark.slow
 def test_installed_executable(tmp_path):
     exe = shutil.which("ptirl", path=str(Path(sys.executable).parent)) or shutil.which("ptirl")
     assert exe is not None, "the ptirl console script is not installed (pip install -e .)"

@@ -80,6 +80,7 @@ def _incomplete(out: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     return manifest, summary
 
 
+@pytest.mark.slow
 def test_plant_that_raises_during_the_run(
     user_module: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -106,6 +107,7 @@ def test_plant_that_raises_during_the_run(
     assert "incomplete" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_plant_that_raises_during_the_data_bank(
     user_module: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -120,6 +122,7 @@ def test_plant_that_raises_during_the_data_bank(
     assert summary["critic"]["weights_initial"] == [0.3, 0.0, 1.5]
 
 
+@pytest.mark.slow
 def test_attack_far_above_the_assumed_bound_is_flagged(
     user_module: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -162,6 +165,7 @@ def test_ctrl_c_during_the_simulation_saves_what_exists(
     assert summary["critic"]["basis_labels"] == ["x1^2", "x1*x2", "x2^2"]
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_the_data_bank_saves_what_exists(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -194,6 +198,7 @@ def test_ctrl_c_raises_a_keyboard_interrupt_for_library_callers(
     assert info.value.partial.status == "interrupted"
 
 
+@pytest.mark.slow
 def test_online_stack_that_never_becomes_informative(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -59,6 +59,7 @@ def small_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, Path]:
     return code, out
 
 
+@pytest.mark.slow
 def test_run_writes_summary_trajectory_and_figures(small_run: tuple[int, Path]) -> None:
     code, out = small_run
     assert code == 0
@@ -100,6 +101,7 @@ def test_existing_output_needs_force(
     assert len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("patch", "fragment"),
     [
@@ -126,6 +128,7 @@ def test_bad_scenarios_exit_2_with_one_line(
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_run_that_fails_part_way_saves_what_it_computed(tmp_path: Path) -> None:
     # W = 0 is not admissible for this plant (it is open-loop unstable): the state leaves Ω.
     # Online data: no bank, so no check of the start refuses it before the run.
@@ -176,6 +179,7 @@ def user_module(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
     return "my_user_plants"
 
 
+@pytest.mark.slow
 def test_user_plant_returning_nan_fails_with_reason(user_module: str, tmp_path: Path) -> None:
     text = (
         SMALL.replace('model = "vamvoudakis-lewis"', f'model = "{user_module}:NanBeyond"')
@@ -197,6 +201,7 @@ def test_user_plant_returning_nan_fails_with_reason(user_module: str, tmp_path: 
     assert manifest["reason"] == summary["reason"]
 
 
+@pytest.mark.slow
 def test_user_plant_nan_inside_the_bank_is_named(
     user_module: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from ptirl.results import read_trajectory, verify_results
 from test_cli_run import SMALL
@@ -51,6 +52,7 @@ def _incomplete(out: Path) -> tuple[dict, dict]:
     return manifest, summary
 
 
+@pytest.mark.slow
 def test_sigterm_during_the_data_bank_keeps_the_run_incomplete(tmp_path: Path) -> None:
     scenario = tmp_path / "s.toml"
     scenario.write_text(SMALL, encoding="utf-8")
@@ -66,6 +68,7 @@ def test_sigterm_during_the_data_bank_keeps_the_run_incomplete(tmp_path: Path) -
     assert summary["metrics"]["deadline_verdict"]["verdict"] == "not reached"
 
 
+@pytest.mark.slow
 def test_sigterm_during_a_sweep_keeps_the_chunks_done(tmp_path: Path) -> None:
     path = tmp_path / "s.toml"
     path.write_text(
@@ -90,6 +93,7 @@ def test_sigterm_during_a_sweep_keeps_the_chunks_done(tmp_path: Path) -> None:
 LONG = SMALL.replace("horizon = 1.0", "horizon = 200.0")
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_the_simulation_keeps_the_partial_trajectory(tmp_path: Path) -> None:
     assert LONG != SMALL
     scenario = tmp_path / "s.toml"

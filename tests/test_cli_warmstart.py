@@ -42,6 +42,7 @@ horizon = 1.0
 """
 
 
+@pytest.mark.slow
 def test_linear_plant_certificate_holds_and_weights_are_the_lqr_value(tmp_path: Path) -> None:
     path = tmp_path / "s.toml"
     path.write_text(LINEAR, encoding="utf-8")
@@ -62,6 +63,7 @@ def test_linear_plant_certificate_holds_and_weights_are_the_lqr_value(tmp_path: 
     assert np.linalg.norm(P - P_lqr) < 0.5 * np.linalg.norm(P_lqr)
 
 
+@pytest.mark.slow
 def test_failing_certificate_is_refused_unless_asked(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

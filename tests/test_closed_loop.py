@@ -194,6 +194,7 @@ def test_a_monitor_carries_its_state_and_can_freeze_the_loop() -> None:
     np.testing.assert_array_equal(xs[taken:], np.repeat(xs[taken - 1 : taken], 400 - taken, 0))
 
 
+@pytest.mark.slow
 def test_closed_loop_is_differentiable_and_batchable() -> None:
     """grad through the loop equals a central difference; vmap over x0 equals single runs."""
 

@@ -84,6 +84,7 @@ def _run(tmp_path: Path, out: str, *flags: str) -> np.ndarray:
         return np.concatenate([data[key].ravel() for key in sorted(data.files)])
 
 
+@pytest.mark.slow
 def test_run_fills_the_users_cache_unless_told_not_to_and_the_numbers_agree(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

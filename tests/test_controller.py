@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from ptirl.basis import PolynomialBasis
 from ptirl.game import Game
@@ -29,6 +30,7 @@ W = jnp.asarray(np.linspace(0.5, 3.0, 10))
 X = jnp.array([0.4, -0.3, 0.2, 0.1])
 
 
+@pytest.mark.slow
 def test_initial_policy_acts_until_its_time_then_the_learned_one() -> None:
     fixed = jnp.array([1.25, -2.5])
     ctrl = _ctrl(initial_policy=lambda x: fixed, initial_policy_until=0.01)

@@ -38,6 +38,7 @@ def test_paper_labels_file_lists_the_papers_labels_once() -> None:
         assert labels[label], label
 
 
+@pytest.mark.slow
 def test_every_cited_label_is_a_label_of_the_paper(rows: list) -> None:
     assert rows  # the fixture asserts that no cited label is unknown
 

@@ -234,6 +234,7 @@ def test_sigma_min_of_a_growing_stack_is_a_curve() -> None:
     assert not ax.texts
 
 
+@pytest.mark.slow
 def test_run_figures_use_the_summary_and_are_deterministic(tmp_path: Path) -> None:
     summary = {"design": DESIGN, "assumptions": ASSUMPTIONS}
     digests = []

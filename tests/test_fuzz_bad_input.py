@@ -1,7 +1,8 @@
 """A scripted fuzz of bad inputs (issue 23, "Done when"): scenario files, command-line
 flags, signals and output directories. Each case must end with exit code 2 and exactly one
-error line on stderr (no progress line before it), no traceback, before any data is collected or simulated, with every file
-of the working directory as it was (nothing written, nothing removed)."""
+error line on stderr (no progress line before it), no traceback, before any data is
+collected or simulated, with every file of the working directory as it was (nothing
+written, nothing removed)."""
 
 from __future__ import annotations
 

@@ -391,6 +391,7 @@ def test_saddle_policies_shape_errors(game: Game) -> None:
         saddle_policies(np.zeros(N), np.zeros((N, M)), np.zeros((N, 2)), game)
 
 
+@pytest.mark.slow
 def test_outputs_float64_under_outer_jit_and_vmap(game: Game) -> None:
     rng = np.random.default_rng(5)
     x, gv, f, g, k = _random_point(rng, scale=1.0)

@@ -37,6 +37,7 @@ def test_gymnasium_env_checker_passes() -> None:
     env.close()
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings(ACTION_BOX_ADVICE)
 def test_checker_passes_with_random_initial_states_and_substeps() -> None:
     env = gym.make(ENV_ID, init_radius=1.0, substeps=10, deadline=10.0)
@@ -65,6 +66,7 @@ def test_make_through_module_path_and_spaces() -> None:
     assert info["state_norm_at_deadline"] is None
 
 
+@pytest.mark.slow
 def test_reward_is_minus_running_cost_times_dt() -> None:
     """One RK4 step: r = −ℓ(x0, u, a(0), d(0)) dt, with ℓ of ptirl.game.running_cost at the
     pre-activation atanh(u/ū); at |u| = ū the penalty takes its finite limit."""
@@ -88,6 +90,7 @@ def test_reward_is_minus_running_cost_times_dt() -> None:
     assert r_edge == pytest.approx(r_inside, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_the_env_is_the_simulators_task() -> None:
     """Driving the env with ptirl's controller (frozen weights) gives ptirl's trajectory:
     the same plant, signals, RK4 and zero-order hold, to rounding."""
@@ -127,6 +130,7 @@ def test_the_env_is_the_simulators_task() -> None:
     np.testing.assert_allclose(np.array(us), traj.u[:-1], rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_truncation_termination_and_deadline_metrics() -> None:
     env = SecureManipulatorEnv(horizon=0.005)
     env.reset()
@@ -174,6 +178,7 @@ def test_bad_arguments_are_rejected() -> None:
         env.step(np.zeros(3))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_a_non_finite_action_is_refused(bad: float) -> None:
     env = SecureManipulatorEnv()
@@ -185,6 +190,7 @@ def test_a_non_finite_action_is_refused(bad: float) -> None:
     assert env.observation_space.contains(obs)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("radius", [4.0, 2.5])
 def test_observation_space_is_bounded_by_the_termination_radius(radius: float) -> None:
     """The box is [−r, r]ⁿ around Ω = {‖x‖ ≤ r}; every observation of an episode that ends

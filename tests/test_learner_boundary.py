@@ -8,6 +8,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import ptirl.learner
 from ptirl.basis import PolynomialBasis
@@ -65,6 +66,7 @@ class RecordingManipulator(TwoLinkManipulator):
         return super().drift(x)
 
 
+@pytest.mark.slow
 def test_controller_never_evaluates_the_drift_but_the_simulator_does() -> None:
     plant = RecordingManipulator()
     game = Game.paper(lambda_x=10.0)

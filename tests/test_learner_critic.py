@@ -130,6 +130,7 @@ def test_fast_loss_terms_agree_with_pow_to_a_few_ulp(exponents) -> None:
         np.testing.assert_allclose(np.asarray(fast), np.asarray(slow), rtol=8e-16, atol=0)
 
 
+@pytest.mark.slow
 def test_batchable_prox_step_is_prox_step_alone_and_the_batched_step_under_vmap() -> None:
     """One lane: exactly ``prox_step``; under ``vmap``: exactly ``batched_prox_step``, with the
     stack shared (unbatched) or per lane."""

@@ -97,6 +97,7 @@ def _vl_measure(dt: float = 0.01):
     return measure, float(np.mean(0.5 * starts[:, 0] ** 2 + starts[:, 1] ** 2))
 
 
+@pytest.mark.slow
 def test_measured_cost_of_the_optimal_policy_is_its_value() -> None:
     # V* = ½x1² + x2², W* = [0.5, 0, 1]: the closed-loop cost of u* from x0 is V*(x0)
     measure, v_star = _vl_measure()
@@ -138,6 +139,7 @@ def _linear_deadline_measure(dt: float, **deadline):
     return measure, plant, starts
 
 
+@pytest.mark.slow
 def test_deadline_term_matches_quadrature_of_the_known_trajectory() -> None:
     from scipy.integrate import quad
     from scipy.linalg import expm
@@ -169,6 +171,7 @@ def test_deadline_term_matches_quadrature_of_the_known_trajectory() -> None:
     assert 3.5 < errs[0] / errs[1] < 4.5  # second order once the ends are corrected
 
 
+@pytest.mark.slow
 def test_deadline_term_is_absent_at_zero_weight_and_after_the_horizon() -> None:
     W = np.array([[0.0, 0.0, 0.0], [1.0, 0.2, 0.7]])
     plain = _linear_deadline_measure(0.01)[0](W)

@@ -50,6 +50,7 @@ def test_window_differences_and_trapezoid_integral() -> None:
         assert abs(rho - exact) < 0.05 * dt**2 * 25 / 12 * 1.01
 
 
+@pytest.mark.slow
 def test_window_integral_is_second_order() -> None:
     errs = []
     for dt in (2e-3, 1e-3, 5e-4):
@@ -197,6 +198,7 @@ def test_the_screen_works_for_a_one_function_basis() -> None:
     assert float(informativity(stack)[0]) > float(informativity(start)[0])
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(
     st.integers(min_value=0, max_value=2**31 - 1),

@@ -51,6 +51,7 @@ def _quadratic_weights(P: np.ndarray) -> np.ndarray:
     return np.array([P[0, 0], 2 * P[0, 1], P[1, 1]])
 
 
+@pytest.mark.slow
 def test_lq_zero_sum_game_matches_game_riccati_equation() -> None:
     A = np.array([[0.0, 1.0], [-1.0, -0.5]])
     B = np.array([[0.0], [1.0]])

@@ -146,6 +146,7 @@ def _lq_problem():
     return plant, basis, game
 
 
+@pytest.mark.slow
 def test_deadline_objective_with_zero_signals_is_the_measured_cost_with_its_deadline_term() -> None:
     """Zero-amplitude draws: the objective is ``closed_loop_costs`` with the same deadline
     term (another path through the cost), and its gradient matches central differences."""
@@ -278,6 +279,7 @@ def test_model_based_schema() -> None:
 # --------------------------------------------------------------------------- the stage
 
 
+@pytest.mark.slow
 def test_the_stage_acts_with_the_found_weights_and_charges_its_plant_time(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

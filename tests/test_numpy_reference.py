@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import ptirl  # noqa: F401  (float64 on import)
 
@@ -30,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).parent.parent / "benchmarks"))
 import numpy_reference
 
 
+@pytest.mark.slow
 def test_compiled_loop_matches_independent_numpy_loop() -> None:
     res = design(DesignParameters(deadline=2.2))
     plant = TwoLinkManipulator()

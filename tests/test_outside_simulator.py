@@ -46,6 +46,7 @@ def test_numpy_plant_matches_ptirl_plant() -> None:
         np.testing.assert_allclose(tutorial.manipulator_rhs(t, x, u), ref, rtol=1e-13, atol=1e-13)
 
 
+@pytest.mark.slow
 def test_frozen_critic_paths_agree_to_the_integrator_error(controller) -> None:
     ctrl, state0 = controller
     frozen = replace(ctrl, critic=None)
@@ -60,6 +61,7 @@ def test_frozen_critic_paths_agree_to_the_integrator_error(controller) -> None:
     assert d["state"] > 1e-14, "RK45 and RK4 should differ by RK4's truncation error"
 
 
+@pytest.mark.slow
 def test_learning_controller_paths_agree(controller) -> None:
     ctrl, state0 = controller
     ref = tutorial.run_ptirl(ctrl, state0, tutorial.X0, N_STEPS)

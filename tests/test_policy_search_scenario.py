@@ -32,6 +32,7 @@ def _scenario(learner: dict | None = None, **search: object) -> Scenario:
     return Scenario.model_validate(d)
 
 
+@pytest.mark.slow
 def test_search_reaches_the_riccati_policy_and_that_policy_acts() -> None:
     res = run_scenario(_scenario())
     assert res.status == "ok"
@@ -55,6 +56,7 @@ def test_search_reaches_the_riccati_policy_and_that_policy_acts() -> None:
     json.dumps(res.summary())
 
 
+@pytest.mark.slow
 def test_until_hands_over_to_the_critic() -> None:
     res = run_scenario(_scenario(until=0.0, iterations=2))
     w = np.array(res.metrics["policy_search"]["weights"])
@@ -80,6 +82,7 @@ def test_inconsistent_search_settings_are_refused(learner: dict, match: str) -> 
     assert match in format_validation_error(info.value)  # the user's key path, in one line
 
 
+@pytest.mark.slow
 def test_deadline_term_buys_a_faster_loop_after_the_deadline() -> None:
     # the design promises ‖x(t)‖ <= r_x for t >= T_p; with the term in its measured objective
     # the search trades cost for a loop that is smaller after T_p on fresh starts too

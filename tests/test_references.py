@@ -73,6 +73,7 @@ def _lq_cost(hold: float, horizon: float = 3.0) -> tuple[float, np.ndarray]:
     return ref.objective_value, ref.x[:, 0]
 
 
+@pytest.mark.slow
 def test_cost_optimum_matches_the_finite_horizon_riccati_value() -> None:
     # ẋ = u, ∫_0^H x² + u² dt: p(t) = tanh(H − t), so J* = tanh(H) x0²; U(u) = r u² (1 + O(u²/ū²))
     exact = math.tanh(3.0)
@@ -159,6 +160,7 @@ def _vl_best(weights0: np.ndarray, maxiter: int, dt: float = 0.01) -> BestPolicy
     )
 
 
+@pytest.mark.slow
 def test_best_policy_of_the_known_value_problem_is_its_optimal_value() -> None:
     # V* = ½x1² + x2² (W* = [0.5, 0, 1]); the policy reads ∂V/∂x2 = W2 x1 + 2 W3 x2 only
     w_star = np.array([0.5, 0.0, 1.0])

@@ -71,6 +71,7 @@ def _siblings(parent: Path) -> list[str]:
 # --------------------------------------------------------------------------- reproducibility
 
 
+@pytest.mark.slow
 def test_same_scenario_and_seed_give_a_bit_identical_trajectory(runs: dict[str, Any]) -> None:
     assert runs["codes"] == [0, 0]
     a, b = runs["tmp"] / "a", runs["tmp"] / "b"
@@ -144,6 +145,7 @@ def test_manifest_describes_the_run(runs: dict[str, Any]) -> None:
     assert _siblings(runs["tmp"]) == []  # no temporary directories left
 
 
+@pytest.mark.slow
 def test_show_summarises_verifies_and_redraws(
     runs: dict[str, Any], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -248,6 +250,7 @@ def test_exports_read_back_equal_to_the_run(fmt: str, runs: dict[str, Any], tmp_
         assert "t" not in headers
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("fmt", "name"), [("mat", "trajectory.mat"), ("csv", "trajectory/x.csv")])
 def test_run_format_flag(
     fmt: str,

@@ -264,6 +264,7 @@ _FUZZ = settings(
 )
 
 
+@pytest.mark.slow
 @_FUZZ
 @given(doc=_documents)
 def test_fuzz_random_documents(doc: dict[str, Any], capsys: pytest.CaptureFixture[str]) -> None:
@@ -271,6 +272,7 @@ def test_fuzz_random_documents(doc: dict[str, Any], capsys: pytest.CaptureFixtur
         _accepted_or_one_line(*_check(capsys, path))
 
 
+@pytest.mark.slow
 @_FUZZ
 @given(mutations=_mutations)
 def test_fuzz_mutations_of_a_valid_scenario(
@@ -283,6 +285,7 @@ def test_fuzz_mutations_of_a_valid_scenario(
 _design_keys = st.sampled_from(list(DesignParameters.model_fields))
 
 
+@pytest.mark.slow
 @_FUZZ
 @given(values=st.dictionaries(_design_keys, _magnitudes | st.floats(0.0, 1.0), max_size=4))
 def test_fuzz_extreme_design_parameters(
@@ -301,6 +304,7 @@ def test_fuzz_extreme_design_parameters(
     assert code == 0 or (code == 2 and err.count("\n") == 1), (argv, err)
 
 
+@pytest.mark.slow
 @settings(max_examples=30, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(text=st.text(max_size=80))
 def test_fuzz_arbitrary_text(text: str, capsys: pytest.CaptureFixture[str]) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import ptirl  # noqa: F401  (float64 on import)
 
@@ -62,6 +63,7 @@ DTS = [1e-3, 5e-4, 2.5e-4, 1.25e-4]
 STRIDES = [1, 2, 4, 8]
 
 
+@pytest.mark.slow
 def test_rk4_is_fourth_order_with_open_loop_input() -> None:
     """W = 0 gives û = 0: only the continuous attack and disturbance drive the plant, so
     the step is plain RK4 and its observed order must be 4."""
@@ -71,6 +73,7 @@ def test_rk4_is_fourth_order_with_open_loop_input() -> None:
     assert np.all(order < 4.3), order
 
 
+@pytest.mark.slow
 def test_sampled_feedback_converges_at_first_order() -> None:
     """With the learned feedback held over each sample (zero-order hold) the sampled-data
     loop approaches the continuous one at first order in dt."""
@@ -80,6 +83,7 @@ def test_sampled_feedback_converges_at_first_order() -> None:
     assert np.all(order < 1.3), order
 
 
+@pytest.mark.slow
 def test_learning_run_step_refinement() -> None:
     """The learning loop with a replay stack (the shipped protocol): halving the step
     changes the state at 1 s and the learned weights by less than 1 %, and the changes
@@ -126,6 +130,7 @@ def test_learning_run_step_refinement() -> None:
     assert dw23 < dw12, (dw12, dw23)
 
 
+@pytest.mark.slow
 def test_same_inputs_same_numbers_and_float64() -> None:
     critic = PredefinedTimeCritic(gain=1e4)
     a = _run(1e-3, critic=critic, t_final=0.3)
@@ -136,6 +141,7 @@ def test_same_inputs_same_numbers_and_float64() -> None:
             assert arr.dtype == np.float64, name
 
 
+@pytest.mark.slow
 def test_compiled_loop_does_not_retrace() -> None:
     traces = []
     ctrl = _controller(1e-3)

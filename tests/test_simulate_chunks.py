@@ -25,6 +25,7 @@ def test_chunk_length_pads_less_than_one_sample_per_call() -> None:
         assert calls * size - n < calls
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("chunk", [None, 333])
 def test_chunked_simulation_is_the_single_scan_bit_for_bit(
     tmp_path: Path, chunk: int | None

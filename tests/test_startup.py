@@ -111,6 +111,7 @@ print(lazy, sc.__name__, jnp.zeros(1).dtype, (jnp.ones(3) / 3).dtype)
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("before", "env", "jax_first"),
     [
@@ -127,6 +128,7 @@ def test_import_ptirl_is_lazy_and_means_float64(
     assert proc.stdout.split() == [str(jax_first), "Scenario", "float64", "float64"]
 
 
+@pytest.mark.slow
 def test_a_module_that_uses_jax_computes_in_float64() -> None:
     code = "import ptirl, numpy as np\n"
     code += "print(ptirl.PolynomialBasis(2, degrees=(2,))(np.ones(2, dtype=np.float32)).dtype)"

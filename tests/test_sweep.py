@@ -141,6 +141,7 @@ def _prox_problems(b: int, k: int, n: int, rng: np.random.Generator) -> tuple[An
     return weights, stack, online, target, mask, step
 
 
+@pytest.mark.slow
 def test_batched_prox_step_equals_prox_step_lane_by_lane() -> None:
     exponents = (0.5, 2.0)
     w, stack, online, target, mask, step = _prox_problems(19, 30, 6, np.random.default_rng(0))
@@ -251,6 +252,7 @@ def _compare(out: dict[str, np.ndarray], i: int, cut: Any, status: str, sc: Scen
         assert math.isclose(entry, mine, rel_tol=1e-12)
 
 
+@pytest.mark.slow
 def test_batched_manipulator_runs_equal_simulate() -> None:
     """The paper's plant and signal family, three runs at two deadlines in one call."""
     sc = Scenario.model_validate(
@@ -286,6 +288,7 @@ def test_batched_manipulator_runs_equal_simulate() -> None:
     np.testing.assert_allclose(out2["final_norm"][0], out["final_norm"][2], rtol=RTOL)
 
 
+@pytest.mark.slow
 def test_a_run_that_leaves_omega_is_cut_like_ptirl_run(small: Scenario) -> None:
     """Failure handling: the batch freezes a run at its exit from Ω and reports what the
     trajectory cut there gives; the other runs of the batch are unaffected."""
@@ -343,6 +346,7 @@ def grid(small: Scenario) -> Any:
     return run_sweep(_spec(small))
 
 
+@pytest.mark.slow
 def test_sweep_statistics(grid: Any) -> None:
     runs = grid.runs
     assert len(runs["run"]) == 24
@@ -374,6 +378,7 @@ def test_sweep_statistics(grid: Any) -> None:
     assert designs[0.5]["lambda_x"] > designs[1.0]["lambda_x"]
 
 
+@pytest.mark.slow
 def test_shared_bank_is_the_bank_retargeted(small: Scenario) -> None:
     """The shared protocol's stack at λx equals the bank measured at λx (what depends on
     T_p is only the targets, linearly in λx)."""
@@ -387,6 +392,7 @@ def test_shared_bank_is_the_bank_retargeted(small: Scenario) -> None:
     assert np.all(direct.target1 == 0)
 
 
+@pytest.mark.slow
 def test_per_deadline_sweep_equals_ptirl_run(small: Scenario) -> None:
     """Per-deadline protocol: a sweep's nominal run is ``ptirl run`` of that scenario."""
     sc0 = small
@@ -403,6 +409,7 @@ def test_per_deadline_sweep_equals_ptirl_run(small: Scenario) -> None:
     assert (sweep["entry_time"] is None) == (ref["entry_time"] is None)
 
 
+@pytest.mark.slow
 def test_min_deadline_search(small: Scenario) -> None:
     spec = _spec(
         small,
@@ -443,6 +450,7 @@ def test_ctrl_c_keeps_the_chunks_done(small: Scenario) -> None:
 # --------------------------------------------------------------------------- CLI
 
 
+@pytest.mark.slow
 def test_cli_sweep_writes_tables_and_figures(tmp_path: Path) -> None:
     path = tmp_path / "s.toml"
     path.write_text(
@@ -492,6 +500,7 @@ def test_method_flags_with_one_law_twice_get_distinct_labels() -> None:
     assert [m.gain for m in spec.method_list] == [None, 100.0, 1000.0]
 
 
+@pytest.mark.slow
 def test_cli_method_flags_compare_laws(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "s.toml"
     path.write_text(SMALL + "\n[sweep.disturbance]\nkind = 'zero'\n", encoding="utf-8")
@@ -649,6 +658,7 @@ def _searched(sc: Scenario, **search: Any) -> Scenario:
     return updated(sc, {"learner": {"search": {**tiny, **search}}})
 
 
+@pytest.mark.slow
 def test_sweep_runs_the_policy_search_handed_to_the_critic_at_t0(small: Scenario) -> None:
     """The search with ``until = 0``: the sweep folds the same stages as ``ptirl run``, so
     its bank and weights are the preparation's, bit for bit."""
@@ -662,6 +672,7 @@ def test_sweep_runs_the_policy_search_handed_to_the_critic_at_t0(small: Scenario
     assert bank.weights0.tolist() != R.build_scenario(sc).weights.tolist()  # the search moved
 
 
+@pytest.mark.slow
 def test_sweep_carries_a_searched_policy_acting_the_whole_run(small: Scenario) -> None:
     """The search with ``until`` unset: the batched loop applies the searched weights for the
     whole run while the critic learns, so the per-deadline sweep's nominal run is
@@ -693,6 +704,7 @@ def test_balls_sampling_is_uniform_in_the_ball() -> None:
         assert np.mean(r <= q) == pytest.approx((q / 2.0) ** 4, abs=0.03)
 
 
+@pytest.mark.slow
 def test_balls_flag_keeps_the_files_radii(tmp_path: Path) -> None:
     """``--balls`` changes only the sampling of a file's ``[sweep.initial_states]``, and
     ``--horizon`` sets the runs' length; the minimum-deadline search draws in balls too."""

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from ptirl.experiments.metrics import deadline_verdict, describe_verdict, meets_deadline
 
@@ -55,6 +56,7 @@ def test_verdict_of_a_stopped_run_claims_nothing_it_did_not_see() -> None:
     assert none["simulated_until"] is None
 
 
+@pytest.mark.slow
 def test_run_summary_has_the_deadline_verdict(tmp_path: Path) -> None:
     from ptirl.cli import main
     from test_cli_run import SMALL

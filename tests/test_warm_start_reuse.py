@@ -35,6 +35,7 @@ def _same_preparation(a: Any, b: Any) -> None:
     assert a.data_time == b.data_time
 
 
+@pytest.mark.slow
 def test_a_reused_warm_start_gives_the_same_preparation() -> None:
     first = prepare_scenario(_scenario())  # warm start, then the bank
     warm = first.reusable_warm_start
@@ -50,6 +51,7 @@ def test_a_reused_warm_start_gives_the_same_preparation() -> None:
     assert not np.allclose(np.asarray(reused.weights), warm.weights)
 
 
+@pytest.mark.slow
 def test_the_warm_start_alone_is_the_preparation_s_bit_for_bit() -> None:
     """``compute_warm_start`` skips the data bank after the warm start, nothing else: the
     weights, the generator's state (the later banks draw from it), the plant time and the key
@@ -79,6 +81,7 @@ def test_the_warm_start_alone_needs_a_bank_warm_start(learner: dict[str, Any]) -
         compute_warm_start(_scenario(learner=learner))
 
 
+@pytest.mark.slow
 def test_the_warm_start_does_not_depend_on_the_online_law() -> None:
     pt = prepare_scenario(_scenario())
     grad = prepare_scenario(_scenario(learner={"law": "gradient", "gain": 100.0}))
@@ -92,6 +95,7 @@ def test_the_warm_start_does_not_depend_on_the_online_law() -> None:
     assert warm_start_key(_scenario()) == warm_start_key(_scenario(learner=later))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "changed",
     [
@@ -119,6 +123,7 @@ def test_seed_is_part_of_the_key() -> None:
     assert warm_start_key(a) != warm_start_key(Scenario.model_validate(d))
 
 
+@pytest.mark.slow
 def test_a_warm_start_for_a_scenario_without_one_is_refused() -> None:
     warm = prepare_scenario(_scenario()).reusable_warm_start
     with pytest.raises(ScenarioError, match="only the 'quadratic-pi' warm start"):
@@ -127,6 +132,7 @@ def test_a_warm_start_for_a_scenario_without_one_is_refused() -> None:
     assert prepare_scenario(none).reusable_warm_start is None
 
 
+@pytest.mark.slow
 def test_at_deadline_measures_the_same_run_at_another_deadline() -> None:
     sc = _scenario(simulation={"horizon": 3.0})
     prep = prepare_scenario(sc)

@@ -97,6 +97,7 @@ class _Offset(Basis):
         return jnp.stack([x[0], x[1], 1.0 + x[0]])
 
 
+@pytest.mark.slow
 def test_liftings_contain_the_state_and_vanish_at_origin() -> None:
     poly = Lifting.polynomial(4, (3,))
     assert poly.size == 4 + 20
@@ -167,6 +168,7 @@ def test_simulated_linear_data_recovered_to_rk4_truncation() -> None:
     assert np.max(np.abs(model.B_K - B_LIN)) < 1e-9
 
 
+@pytest.mark.slow
 def test_lifted_lqr_equals_scipy_lqr_and_certificate_holds_on_linear_plant() -> None:
     plant = LinearPlant(A_LIN, B_LIN)
     game = _linear_game()
@@ -244,6 +246,7 @@ def manipulator_poly() -> tuple[CertificateError, TwoLinkManipulator, Game]:
     return info.value, plant, game
 
 
+@pytest.mark.slow
 def test_manipulator_heldout_prediction(
     manipulator_poly: tuple[CertificateError, TwoLinkManipulator, Game],
 ) -> None:
@@ -312,6 +315,7 @@ def test_carleman_closure_removes_spurious_input_driven_modes(
     np.testing.assert_allclose(closed.B_d[:4], full.B_d[:4], atol=1e-12)
 
 
+@pytest.mark.slow
 def test_manipulator_identity_lifting_certified_on_small_omega() -> None:
     """On ‖x‖ ≤ 0.3 the identity lifting's certificate holds (c_K ≈ 0.17 < 0.32)."""
     ws = koopman_warm_start(
@@ -336,6 +340,7 @@ def test_manipulator_identity_lifting_certified_on_small_omega() -> None:
 # --------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_policy_is_linear_inside_and_smoothly_saturated_outside() -> None:
     lift = Lifting.identity(2)
     gain = np.array([[-3.0, -1.0]])
@@ -390,6 +395,7 @@ def test_rank_deficient_data() -> None:
         fit_edmd(Lifting.identity(3), X, U_same, DT)
 
 
+@pytest.mark.slow
 def test_fit_rejects_bad_shapes_closure_and_negative_real_eigenvalues() -> None:
     X, U = _exact_linear_data(A_LIN, B_LIN, n_traj=2, n_steps=50, seed=0)
     with pytest.raises(ValueError, match=r"U has shape \(2, 49, 2\); expected \(2, 50, 2\)"):
@@ -434,6 +440,7 @@ def test_excitation_and_chain_arguments_are_checked() -> None:
         )
 
 
+@pytest.mark.slow
 def test_failing_certificate_pieces_and_proceeding() -> None:
     """certify names each failed condition; proceed_without_certificate returns the start."""
     X, U = _exact_linear_data(A_LIN, B_LIN, n_traj=4, n_steps=200, seed=0)

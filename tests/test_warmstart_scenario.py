@@ -11,6 +11,7 @@ from ptirl.experiments.scenario import BUILTIN, Scenario
 from tests_support import linear_scenario_dict
 
 
+@pytest.mark.slow
 def test_linear_plant_koopman_warm_start_runs_and_reports_its_certificate() -> None:
     d = linear_scenario_dict()
     d["learner"]["warm_start"] = {"kind": "koopman", "trajectories": 10}
@@ -22,6 +23,7 @@ def test_linear_plant_koopman_warm_start_runs_and_reports_its_certificate() -> N
     json.dumps(res.summary())  # the summary stays JSON-ready
 
 
+@pytest.mark.slow
 def test_manipulator_certificate_failure_stops_before_simulation_unless_asked() -> None:
     d = json.loads(BUILTIN["paper-tp2.2"].model_dump_json())
     d["learner"].update(
