@@ -2,7 +2,7 @@
 the paper's manipulator, measured as one vectorised batch against the same closed loops run
 one by one.
 
-A gradient needs ``2N + 1`` policies × ``policy_search_starts`` experiments of 4 s at 4 ms
+A gradient needs ``2N + 1`` policies × ``learner.search.starts`` experiments of 4 s at 4 ms
 (N = 10 weights, 16 starts: 336 closed loops of 1000 RK4 steps). The batch is what
 ``ptirl.experiments.protocol.closed_loop_costs`` compiles; one by one is the same compiled
 closed loop called per policy and start. Times are medians of ``--repeat`` calls after
@@ -29,6 +29,7 @@ import ptirl
 from ptirl import BUILTIN, DesignParameters, DesignResult, Scenario, ZeroSignal
 from ptirl.experiments import runner as R
 from ptirl.experiments.protocol import closed_loop_costs, closed_loop_program, sample_ball
+from ptirl.experiments.scenario import FiniteDifferenceSpec
 from ptirl.learner.search import central_difference
 
 
@@ -59,12 +60,11 @@ def main() -> None:
     basis = R.build_basis(sc, plant.n_state)
     res = design_for(sc, basis.size)
     game = R.build_game(sc, plant, res.lambda_x)
-    x0s = sample_ball(
-        lrn.policy_search_starts, plant.n_state, lrn.bank_radius, np.random.default_rng(0)
-    )
-    horizon, dt = lrn.policy_search_horizon, lrn.policy_search_dt
+    search = FiniteDifferenceSpec(iterations=1)  # the defaults of [learner.search]
+    x0s = sample_ball(search.starts, plant.n_state, lrn.bank.radius, np.random.default_rng(0))
+    horizon, dt = search.horizon, search.dt
     w = np.full(basis.size, 0.5)
-    step = lrn.policy_search_step
+    step = search.step
 
     measure = closed_loop_costs(plant, basis, game, x0s, horizon=horizon, dt=dt)
     t0 = time.perf_counter()

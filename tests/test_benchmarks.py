@@ -1,0 +1,47 @@
+"""The benchmarks run (each at its smallest size, in a fresh interpreter): a benchmark broken
+by a change of the public API is a defect found here, not on the day it is needed. Their
+timings are measured by running them, never here."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SMALL = {
+    "bench_simulate.py": ["--repeat", "1", "--numpy-seconds", "0.02"],
+    "bench_search.py": ["--repeat", "1"],
+    "bench_replay.py": ["--repeat", "1"],
+    "bench_sweep.py": [
+        "--sizes",
+        "1",
+        "2",
+        "--seconds",
+        "0.02",
+        "--repeat",
+        "1",
+        "--sweep-runs",
+        "0",
+    ],
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script", sorted(SMALL))
+def test_the_benchmark_runs_and_writes_its_numbers(script: str, tmp_path: Path) -> None:
+    out = tmp_path / "out.json"
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / script), *SMALL[script], "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    numbers = json.loads(out.read_text(encoding="utf-8"))
+    assert numbers  # the benchmark wrote what it measured
