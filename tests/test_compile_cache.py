@@ -100,3 +100,22 @@ def test_run_fills_the_users_cache_unless_told_not_to_and_the_numbers_agree(
     assert not jax.config.jax_compilation_cache_dir  # the command switched it off again
     np.testing.assert_array_equal(first, fresh)
     np.testing.assert_array_equal(again, fresh)
+
+
+def test_an_unusable_cache_directory_is_a_warning_not_a_failure(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory\n", encoding="utf-8")
+    monkeypatch.setenv("PTIRL_CACHE_DIR", str(blocker / "cache"))
+    code = main(["design", "--deadline", "2.2"])  # a command that does not compile: no cache
+    assert code == 0
+    assert "warning" not in capsys.readouterr().err
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SMALL.replace("x0 = [0.5, -0.5]", "x0 = [99.0, 0.0]"), "utf-8")
+    code = main(["run", str(scenario), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert "compilation cache" in err
+    assert "compiling afresh" in err
+    assert code == 2  # and the start outside Ω is refused, as it is without a cache
+    assert "simulation.x0" in err

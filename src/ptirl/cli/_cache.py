@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import sys
 from typing import Any
 
 
@@ -25,4 +26,14 @@ def compile_cache(args: argparse.Namespace) -> contextlib.AbstractContextManager
         return contextlib.nullcontext()
     from ptirl.compile_cache import compilation_cache, user_cache_dir
 
-    return compilation_cache(user_cache_dir())
+    path = user_cache_dir()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # e.g. a read-only home: the command still runs, only slower
+        print(
+            f"ptirl {args.command}: warning: compilation cache {path} not usable "
+            f"({exc.strerror or exc}); compiling afresh (set PTIRL_CACHE_DIR or pass --no-cache)",
+            file=sys.stderr,
+        )
+        return contextlib.nullcontext()
+    return compilation_cache(path)
