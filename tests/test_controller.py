@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -50,3 +52,26 @@ def test_probing_keeps_the_applied_input_inside_the_bound() -> None:
     assert not np.allclose(out.u, out.u_learned)
     _, after = ctrl.step(state, jnp.asarray(2.0), X)
     np.testing.assert_allclose(after.u, after.u_learned)
+
+
+def _no_map(x: jnp.ndarray) -> jnp.ndarray:
+    raise AssertionError("the controller called a map it was given as numbers")
+
+
+@pytest.mark.slow
+def test_maps_given_as_numbers_give_the_same_steps_and_the_maps_are_not_called() -> None:
+    plant = TwoLinkManipulator()
+    with_maps = _ctrl(off_policy="full", probe=lambda t: jnp.array([0.3, -0.2]), probe_until=1.0)
+    numbers = dataclasses.replace(with_maps, input_map=_no_map, disturbance_map=_no_map)
+    s1, s2 = with_maps.init(W, k=1), numbers.init(W, k=1)
+    x = np.asarray(X)
+    for i in range(8):  # past one window (5 samples), so the window terms use g and k too
+        t = jnp.asarray(i * 1e-3)
+        g = np.asarray(plant.input_map(jnp.asarray(x)))  # numbers, as a plant's model gives
+        k = np.asarray(plant.disturbance_map(jnp.asarray(x)))
+        s1, o1 = with_maps.step(s1, t, jnp.asarray(x))
+        s2, o2 = numbers.step(s2, t, x, g=g, k=k)
+        for a, b in zip(o1, o2, strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        x = x + 1e-3 * np.array([x[2], x[3], -x[0], -x[1]])  # any measured path will do
+    assert bool(o2.window_valid)

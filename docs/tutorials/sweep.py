@@ -37,8 +37,8 @@ not as a measurement. The output ends with the command that runs exactly this st
 the command line. The full-size study is ``ptirl sweep paper-tp2.2 --min-deadline``: 256
 runs at ``T_p = 2.2 s`` (add ``--deadlines``) on the paper's five radii, a search with 40
 runs per radius for ``ū × 1, 0.75, 1.5``, the full protocol, 12 s simulated, bisection in
-``[0.4, 10] s`` to 2 %: tens of minutes on two cores (``--scheduler`` sends the chunks to a
-Dask cluster instead).
+``[0.4, 10] s`` to 2 %: many sweeps, each of them the batched loop of this page
+(``--scheduler`` sends the chunks to a Dask cluster instead).
 ``ptirl sweep paper-tp2.2 --quick --min-deadline`` is a middle size.
 
 Reading the figures (the five that ``ptirl sweep`` writes into its results directory, drawn

@@ -175,26 +175,49 @@ class IRLController:
             u_prev=jnp.zeros(self.game.u_bar.shape),
         )
 
-    def policy(self, weights: jnp.ndarray, x: jnp.ndarray) -> tuple[jnp.ndarray, ...]:
-        """Learned saddle policies and cost at ``x``: ``(û, â, d̂, s_û, ℓ̂, ∇φ, g, k)``."""
+    def policy(
+        self,
+        weights: jnp.ndarray,
+        x: jnp.ndarray,
+        g: jnp.ndarray | None = None,
+        k: jnp.ndarray | None = None,
+    ) -> tuple[jnp.ndarray, ...]:
+        """Learned saddle policies and cost at ``x``: ``(û, â, d̂, s_û, ℓ̂, ∇φ, g, k)``.
+
+        ``g``, ``k``: the input and disturbance maps at ``x`` as numbers (n×m, n×s), e.g. from
+        a plant's own model or sensors; when given, :attr:`input_map` / :attr:`disturbance_map`
+        are not called.
+        """
         jac = self.basis.jacobian(x)  # (N, n)
-        g = self.input_map(x)
-        k = self.disturbance_map(x)
+        g = self.input_map(x) if g is None else jnp.asarray(g, dtype=jnp.float64)
+        k = self.disturbance_map(x) if k is None else jnp.asarray(k, dtype=jnp.float64)
         sad = saddle_policies(jac.T @ weights, g, k, self.game)
         cost = running_cost(x, sad.s_u, sad.a, sad.d, self.game)
         return sad.u, sad.a, sad.d, sad.s_u, cost, jac, g, k
 
     def step(
-        self, state: ControllerState, t: jnp.ndarray, x: jnp.ndarray
+        self,
+        state: ControllerState,
+        t: jnp.ndarray,
+        x: jnp.ndarray,
+        g: jnp.ndarray | None = None,
+        k: jnp.ndarray | None = None,
     ) -> tuple[ControllerState, ControllerOutput]:
         """Process the sample ``x`` measured at time ``t``; return the input to apply.
 
         The online residual is ``e = ωᵀŴ + c = δ/m`` of the current window
         (``eq:online_delta``, ``eq:normalized_errors``).
+
+        ``g``, ``k`` (optional): the known input map ``g(x)`` (n×m) and disturbance map
+        ``k(x)`` (n×s) at this sample as numbers, for a plant whose maps come from its own
+        model or sensors (a MuJoCo mass matrix, a hardware driver): the controller then does
+        not call :attr:`input_map` / :attr:`disturbance_map`, which are evaluated only at
+        ``x`` in a step. Left out, the maps are called as before. Either way the controller
+        receives no drift.
         """
         x = jnp.asarray(x, dtype=jnp.float64)
         w = state.weights
-        u_hat, a_hat, d_hat, s_u, cost, jac, g, k = self.policy(w, x)
+        u_hat, a_hat, d_hat, s_u, cost, jac, g, k = self.policy(w, x, g, k)
         u_bar = self.game.u_bar
         if self.probe is not None:
             p = jnp.where(t < self.probe_until, self.probe(t), 0.0)
