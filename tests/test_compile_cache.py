@@ -13,39 +13,13 @@ import pytest
 
 from ptirl.cli import main
 from ptirl.compile_cache import compilation_cache, user_cache_dir
+from ptirl.experiments.scenario import scenario_to_toml, validate_scenario
+from tests_support import linear_scenario_dict
 
-SMALL = """
-name = "vl-cache"
-[plant]
-model = "vamvoudakis-lewis"
-[signals]
-attack = "zero"
-disturbance = "zero"
-[game]
-Qx = [1.0, 1.0]
-R = [1.0]
-T = [1.0]
-S = [1.0]
-gamma_a = 1e6
-gamma_d = 1e6
-u_bar = [1000.0]
-lambda_x = 0.0
-[design]
-deadline = 1.0
-stack_size = 20
-[learner]
-policy_iterations = 0
-initial_weights = [0.3, 0.0, 1.5]
-[learner.warm_start]
-kind = "none"
-[learner.bank]
-windows = 60
-radius = 1.0
-[simulation]
-x0 = [0.5, -0.5]
-horizon = 1.0
-omega_radius = 10.0
-"""
+
+def _small_toml() -> str:
+    """The tests' small linear scenario as a TOML file's text."""
+    return scenario_to_toml(validate_scenario(linear_scenario_dict()))
 
 
 def test_the_cache_directory_follows_the_environment(
@@ -77,7 +51,7 @@ def test_the_cache_is_on_inside_the_block_and_off_after(tmp_path: Path) -> None:
 
 def _run(tmp_path: Path, out: str, *flags: str) -> np.ndarray:
     scenario = tmp_path / "s.toml"
-    scenario.write_text(SMALL, encoding="utf-8")
+    scenario.write_text(_small_toml(), encoding="utf-8")
     code = main(["run", str(scenario), "--out", str(tmp_path / out), "--no-figures", *flags])
     assert code == 0
     with np.load(tmp_path / out / "trajectory.npz") as data:
@@ -112,7 +86,9 @@ def test_an_unusable_cache_directory_is_a_warning_not_a_failure(
     assert code == 0
     assert "warning" not in capsys.readouterr().err
     scenario = tmp_path / "s.toml"
-    scenario.write_text(SMALL.replace("x0 = [0.5, -0.5]", "x0 = [99.0, 0.0]"), "utf-8")
+    text = _small_toml()
+    assert "x0 = [0.5, -0.5]" in text
+    scenario.write_text(text.replace("x0 = [0.5, -0.5]", "x0 = [99.0, 0.0]"), "utf-8")
     code = main(["run", str(scenario), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert "compilation cache" in err
