@@ -23,28 +23,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import ptirl
 from ptirl import (
-    BUILTIN,
-    DesignParameters,
-    DesignResult,
-    IRLController,
     PaperAttack,
     PaperDisturbance,
-    Scenario,
 )
-from ptirl.experiments import runner as R
-from ptirl.experiments.protocol import build_stack
 from ptirl.simulate import make_simulator
 
 sys.path.insert(0, str(Path(__file__).parent))
 import numpy_reference
-
-
-def design_for(sc: Scenario, n_basis: int) -> DesignResult:
-    """The scenario's gains for a basis of ``n_basis`` functions (as the runner designs them)."""
-    params = DesignParameters.model_validate({**sc.design.model_dump(), "n_basis": n_basis})
-    return ptirl.design.design(params)
+from paper_controller import paper_controller
 
 
 def main() -> None:
@@ -54,34 +41,11 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
 
-    sc = BUILTIN["paper-tp2.2"]
-    plant = R.build_plant(sc)
-    basis = R.build_basis(sc, plant.n_state)
-    res = design_for(sc, basis.size)
-    game = R.build_game(sc, plant, res.lambda_x)
+    paper = paper_controller()
+    sc, plant, res, ctrl = paper.scenario, paper.plant, paper.design, paper.controller
+    w0, stack = paper.w0, paper.stack
     dt, horizon = sc.simulation.dt, sc.simulation.horizon
     n_steps = round(horizon / dt)
-    ctrl = IRLController(
-        basis=basis,
-        game=game,
-        input_map=plant.input_map,
-        disturbance_map=plant.disturbance_map,
-        critic=R.build_critic(sc, res),
-        dt=dt,
-        window_steps=round(sc.design.window / dt),
-    )
-    # A stable fixed start so that both loops run the whole 12 s (the default protocol's
-    # outcome is not what is timed here).
-    w0 = jnp.asarray([3.0, 0.5, 0.2, 0.1, 2.0, 0.1, 0.2, 0.4, 0.05, 0.3])
-    stack = build_stack(
-        plant,
-        ctrl,
-        w0,
-        k=sc.design.stack_size,
-        n_windows=600,
-        radius=1.0,
-        rng=np.random.default_rng(0),
-    )
     x0 = jnp.asarray(sc.simulation.x0)
     state0 = ctrl.init(w0, stack)
 
@@ -118,7 +82,7 @@ def main() -> None:
         "device": str(jax.devices()[0]),
         "jax": jax.__version__,
         "steps": n_steps + 1,
-        "basis_size": basis.size,
+        "basis_size": ctrl.basis.size,
         "stack_size": sc.design.stack_size,
         "compile_s": t_compile,
         "wall_after_compile_s": wall,

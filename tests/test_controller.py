@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -75,3 +76,23 @@ def test_maps_given_as_numbers_give_the_same_steps_and_the_maps_are_not_called()
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
         x = x + 1e-3 * np.array([x[2], x[3], -x[0], -x[1]])  # any measured path will do
     assert bool(o2.window_valid)
+
+
+@pytest.mark.slow
+def test_the_compiled_step_is_the_step_and_a_donated_state_is_consumed() -> None:
+    ctrl = _ctrl(probe=lambda t: jnp.array([0.3, -0.2]), probe_until=1.0)
+    state0 = ctrl.init(W, k=1)
+    plain, donated = ctrl.compiled_step(), ctrl.compiled_step(donate=True)
+    s_ref, s_jit, s_don = state0, state0, jax.tree.map(jnp.copy, state0)
+    for i in range(7):
+        t, x = jnp.asarray(i * 1e-3), X * (1.0 - 0.01 * i)
+        s_ref, o_ref = ctrl.step(s_ref, t, x)
+        s_jit, o_jit = plain(s_jit, t, np.asarray(x))
+        before = s_don
+        s_don, o_don = donated(s_don, t, np.asarray(x))
+        for a, b, c in zip(o_ref, o_jit, o_don, strict=True):
+            np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-12, atol=1e-15)
+            np.testing.assert_array_equal(np.asarray(c), np.asarray(b))
+    # the plain step leaves its input state alone; the donated one consumed it
+    assert float(state0.weights[0]) == float(W[0])
+    assert before.weights.is_deleted()

@@ -195,6 +195,21 @@ class IRLController:
         cost = running_cost(x, sad.s_u, sad.a, sad.d, self.game)
         return sad.u, sad.a, sad.d, sad.s_u, cost, jac, g, k
 
+    def compiled_step(
+        self, *, donate: bool = False
+    ) -> Callable[..., tuple[ControllerState, ControllerOutput]]:
+        """:meth:`step` compiled once, for a loop that drives the controller sample by sample
+        from Python (an outside simulator, a hardware loop): ``step(state, t, x, g=None,
+        k=None) -> (state, output)``, with NumPy or JAX arguments.
+
+        ``donate``: hand the state's buffers to the step, so that the new state reuses them
+        instead of copying the replay stack each sample. The state passed in is then deleted:
+        never pass one whose arrays are shared with anything still in use (a stack built
+        once and reused), copy it first (``jax.tree.map(jnp.copy, state)``).
+        ``benchmarks/bench_external_step.py`` times both against the compiled scan.
+        """
+        return jax.jit(self.step, donate_argnums=(0,) if donate else ())
+
     def step(
         self,
         state: ControllerState,

@@ -1,0 +1,129 @@
+"""Benchmark: the controller's step driven from a Python loop, as an outside simulator or a
+hardware loop drives it, against the same step inside a compiled scan.
+
+At the paper's sizes (``paper-tp2.2``: N = 10 basis functions, a stack of k = 200), one
+sample is: NumPy state in, the step (:meth:`ptirl.IRLController.compiled_step`), the
+input back as NumPy (what the loop applies). Three paths over the same ``--steps`` measured
+states (a closed-loop trajectory of the plant, recorded first):
+
+* ``scan``: the step alone in one ``lax.scan`` over the recorded states (the step's own
+  compute, no Python between samples);
+* ``loop``: one call per sample from Python, the maps ``g(x)``, ``k(x)`` evaluated by the
+  controller;
+* ``loop, g and k as numbers``: the same with ``step(..., g=G, k=K)``, the maps computed by
+  the caller in NumPy (as a MuJoCo or hardware loop has them);
+* ``donated``: that loop with ``compiled_step(donate=True)`` (the state's buffers reused).
+
+``loop − scan`` is the price of driving the step from Python (dispatch, transfers). The
+paths give the same inputs (checked). Medians of ``--repeat``; compare numbers of one
+invocation (these machines are shared and noisy).
+
+    python benchmarks/bench_external_step.py [--steps 2000] [--repeat 3] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ptirl import PaperAttack, PaperDisturbance
+from ptirl.simulate import make_simulator
+
+sys.path.insert(0, str(Path(__file__).parent))
+from paper_controller import paper_controller
+
+
+def _median(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+
+    paper = paper_controller()
+    sc, plant, ctrl = paper.scenario, paper.plant, paper.controller
+    state0 = ctrl.init(paper.w0, paper.stack)
+    dt, n = sc.simulation.dt, args.steps
+    # the measured states: a closed-loop run of the plant (the learner never sees f)
+    run = make_simulator(
+        plant, ctrl, attack=PaperAttack(), disturbance=PaperDisturbance(), n_steps=n - 1
+    )
+    _, records = run(jnp.asarray(sc.simulation.x0), state0)
+    xs = np.asarray(records.x)[:n]
+    ts = np.arange(n) * dt
+    gs = np.stack([np.asarray(plant.input_map(jnp.asarray(x))) for x in xs])
+    ks = np.stack([np.asarray(plant.disturbance_map(jnp.asarray(x))) for x in xs])
+
+    def scan_body(state, tx):
+        t, x = tx
+        state, out = ctrl.step(state, t, x)
+        return state, out.u
+
+    scan = jax.jit(lambda s, t, x: jax.lax.scan(scan_body, s, (t, x))[1])
+    u_scan = np.asarray(scan(state0, jnp.asarray(ts), jnp.asarray(xs)))  # compile
+    t_scan = _median(
+        lambda: scan(state0, jnp.asarray(ts), jnp.asarray(xs)).block_until_ready(), args.repeat
+    )
+
+    steps = {False: ctrl.compiled_step(), True: ctrl.compiled_step(donate=True)}
+
+    def loop(with_maps: bool, donate: bool = False) -> np.ndarray:
+        step = steps[donate]
+        # a donated state is consumed: start from a copy, never from the shared stack
+        state = jax.tree.map(jnp.copy, state0) if donate else state0
+        us = np.empty((n, plant.n_input))
+        for i in range(n):
+            if with_maps:
+                state, out = step(state, ts[i], xs[i])
+            else:
+                state, out = step(state, ts[i], xs[i], gs[i], ks[i])
+            us[i] = np.asarray(out.u)  # the input the loop applies, on the host
+        return us
+
+    paths = {"loop": (True, False), "numbers": (False, False), "donated": (False, True)}
+    per = {"scan": t_scan / n * 1e6}
+    for name, (with_maps, donate) in paths.items():
+        u = loop(with_maps, donate)  # compile
+        np.testing.assert_allclose(u, u_scan, rtol=1e-9, atol=1e-12)
+        per[name] = _median(lambda: loop(with_maps, donate), args.repeat) / n * 1e6  # noqa: B023
+    report = {
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "device": str(jax.devices()[0]),
+        "jax": jax.__version__,
+        "steps": n,
+        "basis_size": ctrl.basis.size,
+        "stack_size": sc.design.stack_size,
+        "scan_us_per_step": per["scan"],
+        "loop_us_per_step": per["loop"],
+        "loop_numbers_us_per_step": per["numbers"],
+        "loop_numbers_donated_us_per_step": per["donated"],
+        "python_overhead_us": per["loop"] - per["scan"],
+        "python_overhead_numbers_us": per["numbers"] - per["scan"],
+        "python_overhead_donated_us": per["donated"] - per["scan"],
+    }
+    for key, value in report.items():
+        print(f"{key:28s} {value:.4g}" if isinstance(value, float) else f"{key:28s} {value}")
+    if args.json is not None:
+        args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,65 @@
+"""The paper's controller at its sizes (``paper-tp2.2``: N = 10, k = 200), shared by the
+benchmarks that time its loop: a stable fixed start ``w0`` and a replay stack from 600
+windows under it, so that every timed loop runs the whole horizon (the default protocol's
+outcome is not what is timed)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+import ptirl
+from ptirl import BUILTIN, DesignParameters, DesignResult, IRLController, Scenario
+from ptirl.experiments import runner as R
+from ptirl.experiments.protocol import build_stack
+from ptirl.learner import ReplayStack
+from ptirl.plants import ControlAffinePlant
+
+
+@dataclass(frozen=True)
+class PaperController:
+    scenario: Scenario
+    plant: ControlAffinePlant
+    design: DesignResult
+    controller: IRLController
+    w0: jnp.ndarray
+    stack: ReplayStack
+
+
+def design_for(sc: Scenario, n_basis: int) -> DesignResult:
+    """The scenario's gains for a basis of ``n_basis`` functions (as the runner designs them)."""
+    params = DesignParameters.model_validate({**sc.design.model_dump(), "n_basis": n_basis})
+    return ptirl.design.design(params)
+
+
+def paper_controller(name: str = "paper-tp2.2") -> PaperController:
+    """The built-in scenario ``name``'s plant, design and controller, a fixed stable start and
+    its stack."""
+    sc = BUILTIN[name]
+    plant = R.build_plant(sc)
+    basis = R.build_basis(sc, plant.n_state)
+    res = design_for(sc, basis.size)
+    game = R.build_game(sc, plant, res.lambda_x)
+    dt = sc.simulation.dt
+    ctrl = IRLController(
+        basis=basis,
+        game=game,
+        input_map=plant.input_map,
+        disturbance_map=plant.disturbance_map,
+        critic=R.build_critic(sc, res),
+        dt=dt,
+        window_steps=round(sc.design.window / dt),
+    )
+    w0 = jnp.asarray([3.0, 0.5, 0.2, 0.1, 2.0, 0.1, 0.2, 0.4, 0.05, 0.3])
+    stack = build_stack(
+        plant,
+        ctrl,
+        w0,
+        k=sc.design.stack_size,
+        n_windows=600,
+        radius=1.0,
+        rng=np.random.default_rng(0),
+    )
+    return PaperController(sc, plant, res, ctrl, w0, stack)
