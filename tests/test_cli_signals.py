@@ -31,6 +31,9 @@ def _signal_after(args: list[str], marker: str, sig: int, delay: float = 0.0) ->
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        # a shell runs background jobs with SIGINT ignored, and a child inherits that: give
+        # the command the default disposition a terminal gives it (Python then handles it)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     assert proc.stderr is not None
     seen = []
