@@ -14,7 +14,9 @@ states (a closed-loop trajectory of the plant, recorded first):
   the caller in NumPy (as a MuJoCo or hardware loop has them);
 * ``donated``: that loop with ``compiled_step(donate=True)`` (the state's buffers reused).
 
-``loop − scan`` is the price of driving the step from Python (dispatch, transfers). The
+``loop − scan`` is the price of driving the step from Python (dispatch, transfers); an
+empty compiled call with the controller's state in and out (a pytree of 14 arrays), and one
+with the state as one flat array, show how much of it is the call itself. The
 paths give the same inputs (checked). Medians of ``--repeat``; compare numbers of one
 invocation (these machines are shared and noisy).
 
@@ -34,6 +36,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from ptirl import PaperAttack, PaperDisturbance
 from ptirl.simulate import make_simulator
@@ -100,6 +103,18 @@ def main() -> None:
 
     paths = {"loop": (True, False), "numbers": (False, False), "donated": (False, True)}
     per = {"scan": t_scan / n * 1e6}
+    # where the loop's time goes: a compiled call that computes nothing, with the
+    # controller's state (its pytree of arrays) in and out, and with one flat array instead
+    for name, carry in (("dispatch_state", state0), ("dispatch_flat", ravel_pytree(state0)[0])):
+        noop = jax.jit(lambda c, t, x: (c, x[:2]))
+
+        def calls(noop=noop, carry=carry) -> None:
+            for i in range(n):
+                _, u = noop(carry, ts[i], xs[i])
+                np.asarray(u)
+
+        calls()  # compile
+        per[name] = _median(calls, args.repeat) / n * 1e6
     for name, (with_maps, donate) in paths.items():
         u = loop(with_maps, donate)  # compile
         np.testing.assert_allclose(u, u_scan, rtol=1e-9, atol=1e-12)
@@ -118,6 +133,8 @@ def main() -> None:
         "python_overhead_us": per["loop"] - per["scan"],
         "python_overhead_numbers_us": per["numbers"] - per["scan"],
         "python_overhead_donated_us": per["donated"] - per["scan"],
+        "empty_call_with_state_us": per["dispatch_state"],
+        "empty_call_with_flat_state_us": per["dispatch_flat"],
     }
     for key, value in report.items():
         print(f"{key:28s} {value:.4g}" if isinstance(value, float) else f"{key:28s} {value}")
