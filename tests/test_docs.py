@@ -178,3 +178,25 @@ def test_the_readme_quick_start_is_two_commands() -> None:
     commands = [b.strip() for b in re.findall(r"^```sh\n(.*?)^```", section, re.M | re.S)]
     assert len(commands) == 2
     assert all("\n" not in c for c in commands), commands
+
+
+WALL_TIME = re.compile(r"\b\d+(?:\.\d+)? (?:s|min|µs)\b")
+DATED = re.compile(r"measured 20\d\d-\d\d-\d\d", re.I)
+
+
+def test_the_timings_of_the_quick_start_and_the_performance_section_are_dated() -> None:
+    """A timing is a measurement of one day's machine (issue 23, item 15): the quick start's
+    wall time says when and with which command it was measured, and the performance section
+    opens with its date and fresh clone and names a benchmark command for every row."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    start = readme.split("## Quick start\n", 1)[1].split("```sh", 1)[0]
+    assert WALL_TIME.search(start), "the quick start gives the main job's wall time"
+    assert DATED.search(start), start
+    assert "/usr/bin/time ptirl reproduce" in start
+    results = (ROOT / "docs" / "results.md").read_text(encoding="utf-8")
+    perf = results.split("## Performance (`benchmarks/`)\n", 1)[1].split("\n## ", 1)[0]
+    assert re.match(r"\s*Measured 20\d\d-\d\d-\d\d on a fresh clone", perf), perf[:200]
+    commands = next(b for b in perf.split("\n\n") if b.startswith("| what | command |"))
+    rows = commands.splitlines()[2:]  # after the header and its rule
+    assert len(rows) >= 5
+    assert all("benchmarks/" in row or "/usr/bin/time ptirl" in row for row in rows), rows
