@@ -20,7 +20,12 @@ import pytest
 from ptirl.results import read_trajectory, verify_results
 from test_cli_run import SMALL
 
-MAIN = "import sys; from ptirl.cli import main; sys.exit(main())"
+# A shell runs background jobs with SIGINT ignored (CI started with &) and a child inherits
+# that: the command gets the handler a terminal gives it, as its first statement.
+MAIN = (
+    "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "from ptirl.cli import main; sys.exit(main())"
+)
 
 
 def _signal_after(args: list[str], marker: str, sig: int, delay: float = 0.0) -> tuple[int, str]:
@@ -31,9 +36,6 @@ def _signal_after(args: list[str], marker: str, sig: int, delay: float = 0.0) ->
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        # a shell runs background jobs with SIGINT ignored, and a child inherits that: give
-        # the command the default disposition a terminal gives it (Python then handles it)
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     assert proc.stderr is not None
     seen = []

@@ -14,8 +14,10 @@ def add_cache_flag(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-cache",
         action="store_true",
-        help="compile every program afresh: neither read nor write the compilation cache "
-        "($PTIRL_CACHE_DIR, else ~/.cache/ptirl/jax; it changes no number, only the time)",
+        help="neither read nor write the compilation cache ($PTIRL_CACHE_DIR, else "
+        "$XDG_CACHE_HOME/ptirl/jax or ~/.cache/ptirl/jax): every program is compiled afresh "
+        "(reproduce still shares them among its own workers, in a temporary cache); the "
+        "cache changes no number, only the time",
     )
 
 
