@@ -28,9 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import jax
@@ -42,16 +40,7 @@ from ptirl import PaperAttack, PaperDisturbance
 from ptirl.simulate import make_simulator
 
 sys.path.insert(0, str(Path(__file__).parent))
-from paper_controller import paper_controller
-
-
-def _median(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+from paper_controller import median_seconds, paper_controller
 
 
 def main() -> None:
@@ -82,7 +71,7 @@ def main() -> None:
 
     scan = jax.jit(lambda s, t, x: jax.lax.scan(scan_body, s, (t, x))[1])
     u_scan = np.asarray(scan(state0, jnp.asarray(ts), jnp.asarray(xs)))  # compile
-    t_scan = _median(
+    t_scan = median_seconds(
         lambda: scan(state0, jnp.asarray(ts), jnp.asarray(xs)).block_until_ready(), args.repeat
     )
 
@@ -114,11 +103,11 @@ def main() -> None:
                 np.asarray(u)
 
         calls()  # compile
-        per[name] = _median(calls, args.repeat) / n * 1e6
+        per[name] = median_seconds(calls, args.repeat) / n * 1e6
     for name, (with_maps, donate) in paths.items():
         u = loop(with_maps, donate)  # compile
         np.testing.assert_allclose(u, u_scan, rtol=1e-9, atol=1e-12)
-        per[name] = _median(lambda: loop(with_maps, donate), args.repeat) / n * 1e6  # noqa: B023
+        per[name] = median_seconds(lambda: loop(with_maps, donate), args.repeat) / n * 1e6  # noqa: B023
     report = {
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
         "device": str(jax.devices()[0]),

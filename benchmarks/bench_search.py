@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -32,20 +32,14 @@ from ptirl.experiments.protocol import closed_loop_costs, closed_loop_program, s
 from ptirl.experiments.scenario import FiniteDifferenceSpec
 from ptirl.learner.search import central_difference
 
+sys.path.insert(0, str(Path(__file__).parent))
+from paper_controller import median_seconds
+
 
 def design_for(sc: Scenario, n_basis: int) -> DesignResult:
     """The scenario's gains for a basis of ``n_basis`` functions (as the runner designs them)."""
     params = DesignParameters.model_validate({**sc.design.model_dump(), "n_basis": n_basis})
     return ptirl.design.design(params)
-
-
-def _median(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -70,7 +64,7 @@ def main() -> None:
     t0 = time.perf_counter()
     batched_cost, batched_grad = central_difference(measure, w, step)
     compile_batch = time.perf_counter() - t0
-    t_batch = _median(lambda: central_difference(measure, w, step), args.repeat)
+    t_batch = median_seconds(lambda: central_difference(measure, w, step), args.repeat)
 
     _, loop = closed_loop_program(
         plant, basis, game, ZeroSignal(plant.n_input), ZeroSignal(plant.n_disturbance), horizon, dt
@@ -85,7 +79,7 @@ def main() -> None:
     t0 = time.perf_counter()
     serial_cost, serial_grad = central_difference(one_by_one, w, step)
     compile_serial = time.perf_counter() - t0
-    t_serial = _median(lambda: central_difference(one_by_one, w, step), args.repeat)
+    t_serial = median_seconds(lambda: central_difference(one_by_one, w, step), args.repeat)
     # the two paths measure the same closed loops: agreement to rounding
     assert abs(batched_cost - serial_cost) <= 1e-9 * abs(serial_cost)
     assert np.allclose(batched_grad, serial_grad, rtol=1e-6, atol=1e-9)

@@ -1,11 +1,15 @@
-"""The paper's controller at its sizes (``paper-tp2.2``: N = 10, k = 200), shared by the
-benchmarks that time its loop: a stable fixed start ``w0`` and a replay stack from 600
-windows under it, so that every timed loop runs the whole horizon (the default protocol's
-outcome is not what is timed)."""
+"""What the benchmarks share: the paper's controller at its sizes (``paper-tp2.2``: N = 10,
+k = 200) with a stable fixed start ``w0`` and a replay stack from 600 windows under it, so
+that every timed loop runs the whole horizon (the default protocol's outcome is not what is
+timed), and the median of repeated timings."""
 
 from __future__ import annotations
 
+import statistics
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
@@ -63,3 +67,13 @@ def paper_controller(name: str = "paper-tp2.2") -> PaperController:
         rng=np.random.default_rng(0),
     )
     return PaperController(sc, plant, res, ctrl, w0, stack)
+
+
+def median_seconds(fn: Callable[[], Any], repeat: int) -> float:
+    """The median wall time of ``repeat`` calls of ``fn`` [s]."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
