@@ -2,7 +2,7 @@
 
 Run from anywhere (with ptirl and the ``docs`` extra installed)::
 
-    python docs/gen_pages.py                    # everything, tutorials included (~4 min)
+    python docs/gen_pages.py                    # everything, tutorials included (82 s, 2026-12-24)
     python docs/gen_pages.py --skip-tutorials   # reference pages and the theory table only
     mkdocs build --strict
 
