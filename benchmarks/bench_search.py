@@ -25,8 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import ptirl
-from ptirl import BUILTIN, DesignParameters, DesignResult, Scenario, ZeroSignal
+from ptirl import BUILTIN, ZeroSignal
 from ptirl.experiments import runner as R
 from ptirl.experiments.protocol import closed_loop_costs, closed_loop_program, sample_ball
 from ptirl.experiments.scenario import FiniteDifferenceSpec
@@ -34,12 +33,6 @@ from ptirl.learner.search import central_difference
 
 sys.path.insert(0, str(Path(__file__).parent))
 from paper_controller import median_seconds
-
-
-def design_for(sc: Scenario, n_basis: int) -> DesignResult:
-    """The scenario's gains for a basis of ``n_basis`` functions (as the runner designs them)."""
-    params = DesignParameters.model_validate({**sc.design.model_dump(), "n_basis": n_basis})
-    return ptirl.design.design(params)
 
 
 def main() -> None:
@@ -52,7 +45,7 @@ def main() -> None:
     lrn = sc.learner
     plant = R.build_plant(sc)
     basis = R.build_basis(sc, plant.n_state)
-    res = design_for(sc, basis.size)
+    res = R.design_for(sc.design, n_basis=basis.size)
     game = R.build_game(sc, plant, res.lambda_x)
     search = FiniteDifferenceSpec(iterations=1)  # the defaults of [learner.search]
     x0s = sample_ball(search.starts, plant.n_state, lrn.bank.radius, np.random.default_rng(0))

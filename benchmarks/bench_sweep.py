@@ -40,9 +40,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import ptirl
 import ptirl.learner.critic as critic_module
-from ptirl import BUILTIN, DesignParameters, DesignResult, PaperAttack, PaperDisturbance, Scenario
+from ptirl import BUILTIN, PaperAttack, PaperDisturbance
 from ptirl.experiments import build
 from ptirl.experiments.batch import (
     BatchSimulator,
@@ -60,12 +59,6 @@ from ptirl.simulate import make_simulator
 W_FIXED = np.array([3.0, 0.5, 0.2, 0.1, 2.0, 0.1, 0.2, 0.4, 0.05, 0.3])
 
 
-def design_for(sc: Scenario, n_basis: int) -> DesignResult:
-    """The scenario's gains for a basis of ``n_basis`` functions (as the runner designs them)."""
-    params = DesignParameters.model_validate({**sc.design.model_dump(), "n_basis": n_basis})
-    return ptirl.design.design(params)
-
-
 def _median_time(fn: Any, repeat: int) -> tuple[float, list[float]]:
     walls = []
     for _ in range(repeat):
@@ -79,7 +72,7 @@ def setup() -> dict[str, Any]:
     sc = BUILTIN["paper-tp2.2"]
     plant = build.build_plant(sc)
     basis = build.build_basis(sc, plant.n_state)
-    res = design_for(sc, basis.size)
+    res = build.design_for(sc.design, n_basis=basis.size)
     game = build.build_game(sc, plant, res.lambda_x)
     ctrl = build.build_controller(sc, plant, basis, game, build.build_critic(sc, res))
     stack = build_stack(

@@ -14,8 +14,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-import ptirl
-from ptirl import BUILTIN, DesignParameters, DesignResult, IRLController, Scenario
+from ptirl import BUILTIN, DesignResult, IRLController, Scenario
 from ptirl.experiments import runner as R
 from ptirl.experiments.protocol import build_stack
 from ptirl.learner import ReplayStack
@@ -32,19 +31,13 @@ class PaperController:
     stack: ReplayStack
 
 
-def design_for(sc: Scenario, n_basis: int) -> DesignResult:
-    """The scenario's gains for a basis of ``n_basis`` functions (as the runner designs them)."""
-    params = DesignParameters.model_validate({**sc.design.model_dump(), "n_basis": n_basis})
-    return ptirl.design.design(params)
-
-
 def paper_controller(name: str = "paper-tp2.2") -> PaperController:
     """The built-in scenario ``name``'s plant, design and controller, a fixed stable start and
     its stack."""
     sc = BUILTIN[name]
     plant = R.build_plant(sc)
     basis = R.build_basis(sc, plant.n_state)
-    res = design_for(sc, basis.size)
+    res = R.design_for(sc.design, n_basis=basis.size)
     game = R.build_game(sc, plant, res.lambda_x)
     dt = sc.simulation.dt
     ctrl = IRLController(
