@@ -65,6 +65,44 @@ def test_two_power_prox_minimises_its_objective(seed: int) -> None:
     np.testing.assert_allclose(got, ref, atol=1e-4)
 
 
+def _known_prox_problem(seed: int, k: int = 200, n: int = 10, step: float = 10.6):
+    """A prox problem whose minimiser ``W*`` is known: the residuals at ``W*`` are chosen
+    (three of them exactly 0, where ``|e|^{1.5}`` has infinite curvature) and ``W⁻`` is set
+    by the optimality condition ``Σ mask ω g(e*) + (W* − W⁻)/step = 0``. The paper's sizes
+    and stiffness (``α_c h ≈ 10.6``)."""
+    exponents = (0.5, 2.0)
+    rng = np.random.default_rng(seed)
+    omega = 0.1 * rng.normal(size=(k + 1, n))
+    w_star = rng.normal(size=n)
+    e_star = 0.05 * rng.normal(size=k + 1)
+    e_star[rng.choice(k + 1, 3, replace=False)] = 0.0
+    mask = np.ones(k + 1, bool)
+    mask[rng.choice(k + 1, 10, replace=False)] = False
+    target = e_star - omega @ w_star
+    g = sum(np.sign(e_star) * np.abs(e_star) ** q for q in exponents)
+    w_minus = w_star + step * omega.T @ (mask * g)
+    return w_minus, omega, target, mask, step, exponents, w_star
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_prox_step_finds_a_known_minimiser_where_residuals_vanish(seed: int) -> None:
+    """To 1e-10 (1 + ‖W*‖∞), one problem and a batch (the Armijo line search of the solver
+    before 2026-12-24 stopped 5e-7 to 3e-6 away on these problems)."""
+    *args, step, exponents, w_star = _known_prox_problem(seed)
+    got = np.asarray(jax.jit(lambda *a: prox_step(*a, step, exponents))(*args))
+    tol = 1e-10 * (1.0 + np.max(np.abs(w_star)))
+    assert np.max(np.abs(got - w_star)) <= tol
+    w_minus, omega, target, mask = args
+    batch = jax.jit(lambda *a: batched_prox_step(*a, exponents, stack=jnp.asarray(omega[:-1])))(
+        jnp.asarray(np.stack([w_minus, w_minus])),
+        jnp.asarray(np.stack([omega[-1], omega[-1]])),
+        jnp.asarray(np.stack([target, target])),
+        jnp.asarray(np.stack([mask, mask])),
+        jnp.full(2, step),
+    )
+    assert np.max(np.abs(np.asarray(batch) - w_star)) <= tol
+
+
 def _flow(critic, omega, target, w0, dt, n):
     mask = jnp.ones(len(target), bool)
 

@@ -154,13 +154,22 @@ class _BatchCritic(CriticLaw):
         """The powers of the loss (those of the law it stands for)."""
         return self.powers
 
-    def step(self, weights: Any, omega: Any, target: Any, mask: Any, dt: float) -> Any:
+    def step(
+        self,
+        weights: Any,
+        omega: Any,
+        target: Any,
+        mask: Any,
+        dt: float,
+        *,
+        stack: Any = None,
+    ) -> Any:
         """One implicit step (``CriticLaw.step``), with the batched rule under ``vmap``."""
-        k = omega.shape[0] - 1
-        stack = omega[:k] if self.stack is None else self.stack
-        return batchable_prox_step(self.powers)(
-            weights, stack, omega[k], target, mask, self.gain * dt
-        )
+        if stack is None:
+            stack, omega = omega[:-1], omega[-1]
+        if self.stack is not None:
+            stack = self.stack
+        return batchable_prox_step(self.powers)(weights, stack, omega, target, mask, self.gain * dt)
 
 
 class SimulatorConfig(BaseModel):

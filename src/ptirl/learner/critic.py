@@ -55,9 +55,16 @@ class CriticLaw(abc.ABC):
         target: jnp.ndarray,
         mask: jnp.ndarray,
         dt: float,
+        *,
+        stack: jnp.ndarray | None = None,
     ) -> jnp.ndarray:
-        """Advance the weights by one implicit step of length ``dt``."""
-        return prox_step(weights, omega, target, mask, self.gain * dt, self.exponents)
+        """Advance the weights by one implicit step of length ``dt``.
+
+        ``omega`` (M, N), ``target``, ``mask`` (M,): the rows of the loss; or, with ``stack``
+        (the replay stack's M − 1 rows) given, ``omega`` is the last (online) row alone
+        (:func:`ptirl.learner.prox.prox_step`).
+        """
+        return prox_step(weights, omega, target, mask, self.gain * dt, self.exponents, stack=stack)
 
 
 @dataclass(frozen=True)

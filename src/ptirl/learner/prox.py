@@ -6,29 +6,41 @@ step of its gradient flow ``Ẇ = −α ∇L(W)``, the proximal step
     W⁺ = argmin_W  L(W) + ‖W − W⁻‖² / (2 α h),
 
 with ``L(W) = Σ_j mask_j Σ_q |ω_jᵀW + c_j|^{q+1}/(q+1)``: a strongly convex problem, solved
-by damped Newton iterations with Armijo backtracking (plain Newton oscillates on
-``|e|^{1.5}``). :func:`prox_step` solves one problem; :func:`batched_prox_step` solves a
-batch of them (leading lane axis), lane by lane with the same Newton direction, the same
-Armijo halving and the same stopping test.
+by damped Newton iterations. :func:`prox_step` solves one problem and
+:func:`batched_prox_step` a batch of them (leading lane axis); both run the same code
+(:func:`_newton_lanes`; one problem is a batch of one), so a lane of a batch goes through
+the iterates its problem goes through alone, up to the rounding of the batched products.
 
-Batched step. Under a plain ``vmap`` the damped-Newton ``while_loop`` runs every lane until
-the slowest lane of the batch is done, and a lane in its last iteration can halve its
-line-search step up to the cap of 50 (its Armijo test fails by rounding). One step of the
-paper's critic takes 3.5 Newton iterations on average but up to 40, so a plain ``vmap``
-over 64 runs was slower per run than 64 single runs. :func:`batchable_prox_step` is
-:func:`prox_step` with :func:`batched_prox_step` as its ``vmap`` rule
-(``jax.custom_batching.custom_vmap``), and :func:`batched_prox_step`
+The line search. Along the Newton direction ``d`` the objective ``φ(t) = L(W − t d) +
+‖W − t d − W⁻‖²/(2αh)`` is convex, so its descent rate ``s(t) = −φ'(t)`` falls with ``t``.
+The residuals are linear in ``t`` (``e(t) = e − t Ωd``), so ``s(t)`` costs a few vector
+operations and no product with ``Ω``. The Newton step ``t = 1`` is taken when ``s(1) ≥ 0``
+(``φ`` still falls there); otherwise the line's minimum lies in ``(0, 1)`` and is found by
+regula falsi with the Illinois rule on ``s``, keeping only points with ``s ≥ 0`` (so
+``φ(t) ≤ φ(0)``: the step never increases the objective), until ``s`` is below
+``SLOPE_SHARE`` of its starting value. A test on ``φ`` itself (Armijo's) cannot tell
+decreases below the rounding of ``φ`` (about ``1e-16 |φ|``), which stopped iterations up to
+``1e-7`` from the minimiser, and plain Newton oscillates on ``|e|^{1.5}`` where a residual
+of the minimiser is 0 (``e ↦ −e``); the slope test has neither defect.
+docs/results.md ("The critic's implicit step") measures both against a minimiser computed
+in extended precision.
+
+The iterations stop when a step is below ``xtol (1 + ‖W‖∞)`` (``xtol = 1e-12``) or after
+``max_iter`` (40) iterations.
+
+Batched step. Under a plain ``vmap`` the ``while_loop`` runs every lane until the slowest
+lane of the batch is done. :func:`batchable_prox_step` is :func:`prox_step` with
+:func:`batched_prox_step` as its ``vmap`` rule (``jax.custom_batching.custom_vmap``), and
+:func:`batched_prox_step`
 
 * iterates the batch while more than half of its lanes are running; the rest are gathered
   into a batch of half the size, recursively; line searches are finished the same way;
-* takes the replay stack, the same in every lane of a data-bank sweep, as one matrix, so
-  residuals, gradients and (packed, symmetric) Hessians are matrix products over the batch;
+* takes the replay stack, the same in every lane of a data-bank sweep, as one matrix with
+  the upper triangles of its rows' outer products, so residuals, gradients and (packed,
+  symmetric) Hessians are matrix products over the batch. One problem is solved the same
+  way: its rows but the last are the "stack";
 * evaluates half-integer powers of the loss with ``sqrt`` (a float64 ``pow`` is a scalar
   library call; :func:`loss_terms` with ``fast=True``).
-
-The two forms stop at slightly different iterates (the Newton solve stops at a 1e-12 step
-tolerance and its Armijo accept/reject decisions are discontinuous in rounding): the
-weights agree to about 1e-7 (tests/test_sweep.py).
 
 This module sees only regressors, targets and weights: no plant, no simulator.
 """
@@ -47,20 +59,21 @@ from jax.custom_batching import custom_vmap
 import ptirl._jax  # noqa: F401  (float64)
 
 __all__ = [
-    "ARMIJO_SLOPE",
     "E_FLOOR",
     "GROUP_DIVISOR",
-    "MAX_HALVINGS",
+    "MAX_TRIALS",
+    "SLOPE_SHARE",
     "batchable_prox_step",
     "batched_prox_step",
     "loss_terms",
     "prox_step",
 ]
 
-#: Sufficient-decrease constant of the Armijo test ``L(w − t d) ≤ L(w) − c t ∇Lᵀd``.
-ARMIJO_SLOPE = 1e-4
-#: Most halvings of the line-search step per Newton iteration.
-MAX_HALVINGS = 50
+#: Most trial steps of the line search per Newton iteration.
+MAX_TRIALS = 50
+#: The line search stops once the descent rate along the Newton direction is below this
+#: share of its value at the start (a point near the line's minimum).
+SLOPE_SHARE = 0.1
 
 
 def _pow(x: Any, p: float) -> Any:
@@ -96,6 +109,7 @@ def prox_step(
     step: float | jnp.ndarray,
     exponents: tuple[float, ...],
     *,
+    stack: jnp.ndarray | None = None,
     max_iter: int = 40,
     xtol: float = 1e-12,
 ) -> jnp.ndarray:
@@ -107,52 +121,30 @@ def prox_step(
     ----------
     weights : (N,) the current weights ``W⁻``.
     omega, target, mask : (M, N), (M,), (M,) normalised regressors, targets and which rows
-        take part.
+        take part; with ``stack`` given, ``omega`` is the last row alone, (N,).
     step : ``α h`` > 0.
     exponents : residual powers: ``(γ1, γ2)`` for the two-power law, ``(1.0,)`` for the
         quadratic loss (then one Newton iteration is exact).
+    stack : optional (M − 1, N) rows that come before ``omega`` (a replay stack); the same
+        problem, passed without concatenating it.
     """
-    w_mask = mask.astype(weights.dtype)
-    inv_step = 1.0 / step
-    eye = jnp.eye(weights.shape[0], dtype=weights.dtype)
-
-    def objective(w: jnp.ndarray) -> jnp.ndarray:
-        val, _, _ = loss_terms(omega @ w + target, exponents)
-        return jnp.sum(w_mask * val) + 0.5 * inv_step * jnp.sum((w - weights) ** 2)
-
-    def newton(carry: tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]) -> Any:
-        w, it, _ = carry
-        _, g_e, c_e = loss_terms(omega @ w + target, exponents)
-        grad = omega.T @ (w_mask * g_e) + inv_step * (w - weights)
-        hess = (omega * (w_mask * c_e)[:, None]).T @ omega + inv_step * eye
-        d = jax.scipy.linalg.solve(hess, grad, assume_a="pos")
-        f0 = objective(w)
-        slope = jnp.dot(grad, d)
-
-        def shrink(ls: tuple[jnp.ndarray, jnp.ndarray]) -> tuple[jnp.ndarray, jnp.ndarray]:
-            t, n = ls
-            return 0.5 * t, n + 1
-
-        def too_long(ls: tuple[jnp.ndarray, jnp.ndarray]) -> jnp.ndarray:
-            t, n = ls
-            return (objective(w - t * d) > f0 - ARMIJO_SLOPE * t * slope) & (n < MAX_HALVINGS)
-
-        t, _ = jax.lax.while_loop(too_long, shrink, (jnp.asarray(1.0), jnp.asarray(0)))
-        w_new = w - t * d
-        done = jnp.max(jnp.abs(t * d)) <= xtol * (1.0 + jnp.max(jnp.abs(w_new)))
-        return w_new, it + 1, done
-
-    def keep_going(carry: tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]) -> jnp.ndarray:
-        _, it, done = carry
-        return (~done) & (it < max_iter)
-
-    w_final, _, _ = jax.lax.while_loop(
-        keep_going, newton, (weights, jnp.asarray(0), jnp.asarray(False))
-    )
-    return w_final
+    omega = jnp.asarray(omega, dtype=jnp.float64)
+    if stack is None:
+        stack, omega = omega[:-1], omega[-1]
+    return batched_prox_step(
+        jnp.asarray(weights, dtype=jnp.float64)[None],
+        omega[None],
+        jnp.asarray(target)[None],
+        jnp.asarray(mask)[None],
+        jnp.asarray(step, dtype=jnp.float64)[None],
+        exponents,
+        stack=jnp.asarray(stack, dtype=jnp.float64),
+        max_iter=max_iter,
+        xtol=xtol,
+    )[0]
 
 
-#: Lanes still searching (Armijo) are gathered once at most ``B // GROUP_DIVISOR`` are.
+#: Lanes still in their line search are gathered once at most ``B // GROUP_DIVISOR`` are.
 GROUP_DIVISOR = 8
 #: The Newton iterations stop halving the batch below this size (each level is code to
 #: compile; a handful of lanes costs little more than one).
@@ -240,73 +232,104 @@ def _newton_lanes(
     xtol: float,
     keep_above: int = 0,
 ) -> tuple[Any, Any, Any]:
-    """Damped-Newton iterations of ``prox_step`` on a batch of lanes, each lane exactly as
-    ``prox_step`` iterates it. Stops when at most ``keep_above`` lanes are still running.
+    """Damped-Newton iterations (the module docstring) on a batch of lanes, each lane as
+    it iterates alone. Stops when at most ``keep_above`` lanes are still running.
     ``state = (w, it, done)`` with a leading lane axis."""
     weights = lanes.weights
     eye = jnp.eye(weights.shape[-1], dtype=weights.dtype)
     size = weights.shape[0]
     ls_group = max(1, size // GROUP_DIVISOR)
 
-    def objective_of(ln: _Lanes, w: Any, val: Any) -> Any:
-        return jnp.sum(ln.w_mask * val, axis=-1) + 0.5 * ln.inv_step * jnp.sum(
-            (w - ln.weights) ** 2, axis=-1
-        )
-
-    def objective(ln: _Lanes, w: Any) -> Any:
-        prod = _lane_algebra(ln, shared)[0]
-        val, _, _ = loss_terms(prod(w) + ln.target, exponents, fast=True)
-        return objective_of(ln, w, val)
-
     def running(s: tuple[Any, Any, Any]) -> Any:
         _, it, done = s
         return (~done) & (it < max_iter)
 
-    def too_long(ln: _Lanes, w: Any, d: Any, f0: Any, slope: Any, t: Any, n: Any) -> Any:
-        """The Armijo test of ``prox_step`` fails (and fewer than 50 halvings so far)."""
-        return (objective(ln, w - t[:, None] * d) > f0 - ARMIJO_SLOPE * t * slope) & (
-            n < MAX_HALVINGS
+    def rate(ln: _Lanes, line: tuple[Any, ...], t: Any) -> Any:
+        """The descent rate ``s(t) = dᵀ∇(L + prox term)(w − t d)`` along the line."""
+        w, d, e, od = line
+        _, g_e, _ = loss_terms(e - t[:, None] * od, exponents, fast=True)
+        w_t = w - t[:, None] * d
+        return jnp.sum(ln.w_mask * g_e * od, axis=-1) + ln.inv_step * jnp.sum(
+            d * (w_t - ln.weights), axis=-1
         )
 
-    def line_search(ln: _Lanes, args: tuple[Any, ...], ls: Any, above: int) -> Any:
-        """Halve ``t`` of the lanes still searching until at most ``above`` of them are."""
+    def line_search(ln: _Lanes, line: tuple[Any, ...], ls: Any, above: int) -> Any:
+        """Regula falsi (Illinois) on ``s`` in ``[lo, hi]`` (``s(lo) ≥ 0 > s(hi)``) for the
+        lanes still searching, until at most ``above`` of them are."""
 
-        def ls_body(c: tuple[Any, Any, Any]) -> tuple[Any, Any, Any]:
-            t, n, act = c
-            t = jnp.where(act, 0.5 * t, t)
-            n = jnp.where(act, n + 1, n)
-            w, d, f0, slope = args
-            return t, n, act & too_long(ln, w, d, f0, slope, t, n)
+        def ls_body(c: tuple[Any, ...]) -> tuple[Any, ...]:
+            lo, hi, s_lo, s_hi, side, n, act, s0 = c
+            t = lo + (hi - lo) * s_lo / (s_lo - s_hi)
+            t = jnp.clip(t, lo + 1e-3 * (hi - lo), hi - 1e-3 * (hi - lo))
+            s_t = rate(ln, line, t)
+            left = s_t >= 0.0
+            # Illinois: a side kept twice in a row has its rate halved
+            new_lo = jnp.where(left, t, lo)
+            new_hi = jnp.where(left, hi, t)
+            new_s_lo = jnp.where(left, s_t, jnp.where(side < 0, 0.5 * s_lo, s_lo))
+            new_s_hi = jnp.where(left, jnp.where(side > 0, 0.5 * s_hi, s_hi), s_t)
+            new_side = jnp.where(left, 1, -1)
+            n = n + 1
+            still = (
+                ~(left & (s_t <= SLOPE_SHARE * s0))
+                & (n < MAX_TRIALS)
+                & (new_hi - new_lo > 1e-15 * new_hi)
+            )
 
-        return jax.lax.while_loop(lambda c: jnp.sum(c[2]) > above, ls_body, ls)
+            def pick(a: Any, b: Any) -> Any:
+                return jnp.where(act, a, b)
+
+            return (
+                pick(new_lo, lo),
+                pick(new_hi, hi),
+                pick(new_s_lo, s_lo),
+                pick(new_s_hi, s_hi),
+                pick(new_side, side),
+                pick(n, c[5]),
+                act & still,
+                s0,
+            )
+
+        return jax.lax.while_loop(lambda c: jnp.sum(c[6]) > above, ls_body, ls)
 
     def body(s: tuple[Any, Any, Any]) -> tuple[Any, Any, Any]:
         w, it, done = s
         active = running(s)
         prod, transpose, gram = _lane_algebra(lanes, shared)
-        val, g_e, c_e = loss_terms(prod(w) + lanes.target, exponents, fast=True)
+        e = prod(w) + lanes.target
+        _, g_e, c_e = loss_terms(e, exponents, fast=True)
         grad = transpose(lanes.w_mask * g_e) + lanes.inv_step[:, None] * (w - weights)
         hess = gram(lanes.w_mask * c_e) + lanes.inv_step[:, None, None] * eye
         d = jax.vmap(lambda a, b: jax.scipy.linalg.solve(a, b, assume_a="pos"))(hess, grad)
-        f0 = objective_of(lanes, w, val)
-        slope = jnp.sum(grad * d, axis=-1)
-        t0 = jnp.ones_like(f0)
-        n0 = jnp.zeros(f0.shape, dtype=it.dtype)
-        # the whole batch while many lanes search; the last few (a converged lane can halve
-        # 50 times: its Armijo test fails by rounding) finish gathered
-        args = (w, d, f0, slope)
-        act0 = active & too_long(lanes, w, d, f0, slope, t0, n0)
+        line = (w, d, e, prod(d))
+        slope = jnp.sum(grad * d, axis=-1)  # s(0) > 0
+        one = jnp.ones_like(slope)
+        s_one = rate(lanes, line, one)
+        # the Newton step when φ still falls at t = 1, else search [0, 1]
+        act0 = active & (s_one < 0.0)
+        ls0 = (
+            jnp.zeros_like(slope),
+            one,
+            slope,
+            s_one,
+            jnp.zeros(slope.shape, dtype=it.dtype),
+            jnp.zeros(slope.shape, dtype=it.dtype),
+            act0,
+            slope,
+        )
         gather = ls_group < size
-        t, n, act = line_search(lanes, args, (t0, n0, act0), ls_group if gather else 0)
+        ls = line_search(lanes, line, ls0, ls_group if gather else 0)
         if gather:
-            (sel,) = jnp.nonzero(act, size=ls_group, fill_value=size)
+            (sel,) = jnp.nonzero(ls[6], size=ls_group, fill_value=size)
             valid = sel < size
             take = jnp.minimum(sel, size - 1)
             pick = functools.partial(jax.tree.map, lambda a: a[take])
-            t_s, _, _ = line_search(
-                pick(lanes), pick(args), (t[take], n[take], act[take] & valid), 0
-            )
-            t = t.at[jnp.where(valid, sel, size)].set(t_s, mode="drop")
+            sub = pick(ls)
+            sub = (*sub[:6], sub[6] & valid, sub[7])
+            sub = line_search(pick(lanes), pick(line), sub, 0)
+            idx = jnp.where(valid, sel, size)
+            ls = tuple(a.at[idx].set(b, mode="drop") for a, b in zip(ls, sub, strict=True))
+        t = jnp.where(act0, ls[0], one)  # a searched lane takes its point with s ≥ 0
         step = t[:, None] * d
         w_new = w - step
         done_new = jnp.max(jnp.abs(step), axis=-1) <= xtol * (
@@ -336,7 +359,7 @@ def batched_prox_step(
     """:func:`prox_step` for a batch (leading axis of every argument).
 
     Lane ``b`` goes through the iterates ``prox_step`` computes for it (up to the rounding
-    of the batched products and of :func:`_power`). The whole batch iterates while more
+    of the batched products). The whole batch iterates while more
     than half of the lanes are running; those left are gathered into a batch of half the
     size, and so on (:func:`_halving`).
 
@@ -396,8 +419,7 @@ def batchable_prox_step(exponents: tuple[float, ...]) -> Callable[..., Any]:
 
     @custom_vmap
     def prox(weights: Any, stack: Any, online: Any, target: Any, mask: Any, step: Any) -> Any:
-        omega = jnp.concatenate([stack, online[None]])
-        return prox_step(weights, omega, target, mask, step, exponents)
+        return prox_step(weights, online, target, mask, step, exponents, stack=stack)
 
     @prox.def_vmap
     def _rule(axis_size: int, in_batched: Sequence[Any], *args: Any) -> tuple[Any, bool]:
