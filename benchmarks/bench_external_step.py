@@ -12,7 +12,9 @@ states (a closed-loop trajectory of the plant, recorded first):
   controller;
 * ``loop, g and k as numbers``: the same with ``step(..., g=G, k=K)``, the maps computed by
   the caller in NumPy (as a MuJoCo or hardware loop has them);
-* ``donated``: that loop with ``compiled_step(donate=True)`` (the state's buffers reused).
+* ``donated``: that loop with ``compiled_step(donate=True)`` (the state's buffers reused);
+* ``flat``: :meth:`ptirl.IRLController.flat_step`, the state as one vector in and out, g
+  and k as numbers.
 
 ``loop − scan`` is the price of driving the step from Python (dispatch, transfers); an
 empty compiled call with the controller's state in and out (a pytree of 14 arrays), and one
@@ -90,6 +92,16 @@ def main() -> None:
             us[i] = np.asarray(out.u)  # the input the loop applies, on the host
         return us
 
+    flat = ctrl.flat_step(state0)
+
+    def flat_loop() -> np.ndarray:
+        z = flat.z0
+        us = np.empty((n, plant.n_input))
+        for i in range(n):
+            z, u = flat.step(z, ts[i], xs[i], gs[i], ks[i])
+            us[i] = np.asarray(u)
+        return us
+
     paths = {"loop": (True, False), "numbers": (False, False), "donated": (False, True)}
     per = {"scan": t_scan / n * 1e6}
     # where the loop's time goes: a compiled call that computes nothing, with the
@@ -108,6 +120,8 @@ def main() -> None:
         u = loop(with_maps, donate)  # compile
         np.testing.assert_allclose(u, u_scan, rtol=1e-9, atol=1e-12)
         per[name] = median_seconds(lambda: loop(with_maps, donate), args.repeat) / n * 1e6  # noqa: B023
+    np.testing.assert_allclose(flat_loop(), u_scan, rtol=1e-9, atol=1e-12)  # and compile
+    per["flat"] = median_seconds(flat_loop, args.repeat) / n * 1e6
     report = {
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
         "device": str(jax.devices()[0]),
@@ -119,9 +133,12 @@ def main() -> None:
         "loop_us_per_step": per["loop"],
         "loop_numbers_us_per_step": per["numbers"],
         "loop_numbers_donated_us_per_step": per["donated"],
+        "loop_flat_us_per_step": per["flat"],
+        "flat_over_scan": per["flat"] / per["scan"],
         "python_overhead_us": per["loop"] - per["scan"],
         "python_overhead_numbers_us": per["numbers"] - per["scan"],
         "python_overhead_donated_us": per["donated"] - per["scan"],
+        "python_overhead_flat_us": per["flat"] - per["scan"],
         "empty_call_with_state_us": per["dispatch_state"],
         "empty_call_with_flat_state_us": per["dispatch_flat"],
     }

@@ -11,7 +11,7 @@ import pytest
 
 from ptirl.basis import PolynomialBasis
 from ptirl.game import Game
-from ptirl.learner import IRLController
+from ptirl.learner import FixedTimeCritic, IRLController
 from ptirl.plants import TwoLinkManipulator
 
 
@@ -96,3 +96,37 @@ def test_the_compiled_step_is_the_step_and_a_donated_state_is_consumed() -> None
     # the plain step leaves its input state alone; the donated one consumed it
     assert float(state0.weights[0]) == float(W[0])
     assert before.weights.is_deleted()
+
+
+@pytest.mark.slow
+def test_the_flat_step_is_the_step_and_its_state_comes_back() -> None:
+    """Over more than a window (5 samples) with probing, the off-policy correction, a
+    recording stack and a learning critic: the same inputs as ``step``, the same state back
+    from ``flat.state``, maps as numbers too."""
+    plant = TwoLinkManipulator()
+    ctrl = dataclasses.replace(
+        _ctrl(off_policy="full", probe=lambda t: jnp.array([0.3, -0.2]), probe_until=1.0),
+        critic=FixedTimeCritic(gain=100.0),
+        recording="fill",
+        record_until=1.0,
+    )
+    state = ctrl.init(W, k=3)
+    flat = ctrl.flat_step(state)
+    z, z_maps = flat.z0, flat.z0
+    for i in range(8):
+        t, x = jnp.asarray(i * 1e-3), X * (1.0 - 0.01 * i)
+        g = np.asarray(plant.input_map(x))
+        k = np.asarray(plant.disturbance_map(x))
+        state, out = ctrl.step(state, t, x)
+        z, u = flat.step(z, t, np.asarray(x))
+        z_maps, u_maps = flat.step(z_maps, t, np.asarray(x), g, k)
+        np.testing.assert_allclose(np.asarray(u), np.asarray(out.u), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(np.asarray(u_maps), np.asarray(u), rtol=1e-12, atol=1e-15)
+    back = flat.state(z)
+    for a, b in zip(jax.tree.leaves(back), jax.tree.leaves(state), strict=True):
+        assert a.dtype == b.dtype
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-15)
+    assert int(back.n_steps) == 8
+    assert bool(out.window_valid)
+    assert int(np.sum(np.asarray(back.stack.filled))) == 3  # windows were recorded
+    assert not np.allclose(np.asarray(back.weights), np.asarray(W))  # and learned from

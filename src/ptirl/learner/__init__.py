@@ -6,7 +6,7 @@ disturbance map ``k``, the cost and the basis. It never imports :mod:`ptirl.plan
 (``tests/test_learner_boundary.py`` checks both the imports and the calls).
 """
 
-from ptirl.learner.controller import ControllerOutput, ControllerState, IRLController
+from ptirl.learner.controller import ControllerOutput, ControllerState, FlatStep, IRLController
 from ptirl.learner.critic import FixedTimeCritic, GradientCritic, PredefinedTimeCritic, prox_step
 from ptirl.learner.initial import damping_weights
 from ptirl.learner.replay import ReplayStack, informativity, normalize, select_informative
@@ -16,6 +16,7 @@ __all__ = [
     "ControllerOutput",
     "ControllerState",
     "FixedTimeCritic",
+    "FlatStep",
     "GradientCritic",
     "IRLController",
     "PredefinedTimeCritic",

@@ -25,10 +25,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.flatten_util import ravel_pytree
 
 import ptirl._jax  # noqa: F401  (float64)
 from ptirl._checks import check_int, check_positive, check_real
@@ -69,6 +70,15 @@ class ControllerOutput(NamedTuple):
     residual: jnp.ndarray  # normalised online residual e (before the update)
     sigma_min: jnp.ndarray
     cond: jnp.ndarray
+
+
+class FlatStep(NamedTuple):
+    """:meth:`IRLController.flat_step`: the first flat state, the compiled step over it and
+    the map from a flat state back to a :class:`ControllerState`."""
+
+    z0: jnp.ndarray
+    step: Callable[..., tuple[jnp.ndarray, jnp.ndarray]]
+    state: Callable[[jnp.ndarray], ControllerState]
 
 
 @dataclass(frozen=True, eq=False)
@@ -210,6 +220,26 @@ class IRLController:
         """
         return jax.jit(self.step, donate_argnums=(0,) if donate else ())
 
+    def flat_step(self, state: ControllerState) -> FlatStep:
+        """:meth:`step` compiled over the state as one flat float64 vector, for a loop that
+        drives the controller from Python: ``z, u = flat.step(z, t, x[, g, k])`` with
+        ``z = flat.z0`` first; ``flat.state(z)`` gives the :class:`ControllerState` back.
+
+        A compiled call's cost from Python grows with the number of arrays passed in and
+        out: the state is 14 arrays, and its dispatch alone cost more than the step's own
+        compute (``benchmarks/bench_external_step.py``). One vector in, one vector and the
+        applied input out, keep it near that of an empty call. The integer and boolean parts
+        of the state (sample counters, the stack's filled flags) travel as exact float64
+        values. ``g``, ``k``: the maps at ``x`` as numbers, or both left out (:meth:`step`).
+        """
+        z0, unravel = ravel_pytree(state)
+
+        def flat(z: jnp.ndarray, t: jnp.ndarray, x: jnp.ndarray, *maps: jnp.ndarray) -> Any:
+            new, out = self.step(unravel(z), t, x, *maps)
+            return ravel_pytree(new)[0], out.u
+
+        return FlatStep(z0=z0, step=jax.jit(flat), state=unravel)
+
     def step(
         self,
         state: ControllerState,
@@ -271,12 +301,11 @@ class IRLController:
 
         if self.critic is not None:
             critic = self.critic
-            omega_all = jnp.concatenate([stack.omega, omega[None]])
             target_all = jnp.concatenate([stack.target, target[None]])
             mask = jnp.concatenate([stack.filled, (valid & self.online_term)[None]])
             w = jax.lax.cond(
                 t >= self.learn_from,
-                lambda w_: critic.step(w_, omega_all, target_all, mask, self.dt),
+                lambda w_: critic.step(w_, omega, target_all, mask, self.dt, stack=stack.omega),
                 lambda w_: w_,
                 w,
             )
