@@ -14,6 +14,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 SMALL = {
+    "bench_critic_step.py": ["--steps", "20", "--repeat", "1"],
     "bench_external_step.py": ["--steps", "20", "--repeat", "1"],
     "bench_simulate.py": ["--repeat", "1", "--numpy-seconds", "0.02"],
     "bench_search.py": ["--repeat", "1"],

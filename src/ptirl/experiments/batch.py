@@ -11,11 +11,10 @@ differ, share one compiled program. Each run keeps only what the statistics need
 The critic step of a batch is :func:`ptirl.learner.prox.batchable_prox_step`: the single
 run's :func:`ptirl.learner.prox.prox_step`, with the batched Newton solver
 :func:`ptirl.learner.prox.batched_prox_step` as its ``vmap`` rule (the replay stack of a
-data-bank sweep enters it once, shared by every lane). Agreement with ``simulate``: the
-states to about 1e-9 relative; the weights and inputs to about 1e-7 (the Newton solve stops
-at a 1e-12 step tolerance and its Armijo accept/reject decisions are discontinuous in
-rounding, so two float implementations stop at slightly different iterates;
-tests/test_sweep.py).
+data-bank sweep enters it once, shared by every lane). Both run the same Newton code; they
+differ by the rounding of the batched products, which a run carries along. Agreement with
+``simulate`` checked by tests/test_sweep.py: the states to 1e-9 relative, the weights and
+inputs to 1e-7.
 
 The loop is :func:`ptirl.simulate.closed_loop` with a monitor that keeps the statistics and
 freezes a run at its last good sample once it fails.

@@ -15,7 +15,7 @@ Batched simulation (:mod:`ptirl.experiments.batch`)
     non-finite is frozen at its last good sample, and its metrics are those of the trajectory
     cut there, as in ``ptirl run``. The runs agree with the same runs done one by one
     through :func:`ptirl.simulate.simulate`: the states to 1e-9 relative, the critic
-    weights and inputs to 1e-7 (the critic solve's tolerance; ``tests/test_sweep.py``).
+    weights and inputs to 1e-7 (``tests/test_sweep.py``).
 
 Sampling (reproducible from ``seed``; the same draws are reused at every deadline, method
 and bisection step: common random numbers, so differences come from the gains)

@@ -18,9 +18,9 @@ is the proximal step
 
     W⁺ = argmin_W  L(W) + ‖W − W⁻‖² / (2 α h),
 
-a strongly convex problem, solved by damped Newton iterations with Armijo backtracking
-(plain Newton oscillates on ``|e|^{1.5}``): :func:`ptirl.learner.prox.prox_step`, whose
-batched form :func:`ptirl.learner.prox.batched_prox_step` sits beside it. It is
+a strongly convex problem, solved by damped Newton iterations with a line search on the
+descent rate (plain Newton oscillates on ``|e|^{1.5}``): :func:`ptirl.learner.prox.prox_step`,
+whose batched form :func:`ptirl.learner.prox.batched_prox_step` runs the same code. It is
 unconditionally stable for every ``α h`` and has no chatter: ``L(W⁺) ≤ L(W⁻)`` at every step.
 """
 
