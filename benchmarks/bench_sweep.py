@@ -261,43 +261,14 @@ def machine_throughput(
 
 
 def newton_iterations(env: dict[str, Any], seconds: float) -> dict[str, float]:
-    """Mean Newton iterations and Armijo halvings per critic step on one run (a copy of
-    ``prox_step`` with counters; the numbers it computes are the same)."""
-    counts: list[tuple[int, int]] = []
+    """Mean Newton iterations per critic step on one run (``prox_step(...,
+    iterations=True)`` with a host callback that records them; the weights are the same)."""
+    counts: list[int] = []
     original = critic_module.prox_step
-    losses = loss_terms
 
-    def counted(weights, omega, target, mask, step, exponents, *, max_iter=40, xtol=1e-12):  # type: ignore[no-untyped-def]
-        w_mask = mask.astype(weights.dtype)
-        inv_step = 1.0 / step
-        eye = jnp.eye(weights.shape[0])
-
-        def objective(w):  # type: ignore[no-untyped-def]
-            val, _, _ = losses(omega @ w + target, exponents)
-            return jnp.sum(w_mask * val) + 0.5 * inv_step * jnp.sum((w - weights) ** 2)
-
-        def newton(c):  # type: ignore[no-untyped-def]
-            w, it, _, nls = c
-            _, g_e, c_e = losses(omega @ w + target, exponents)
-            grad = omega.T @ (w_mask * g_e) + inv_step * (w - weights)
-            hess = (omega * (w_mask * c_e)[:, None]).T @ omega + inv_step * eye
-            d = jax.scipy.linalg.solve(hess, grad, assume_a="pos")
-            f0, slope = objective(w), jnp.dot(grad, d)
-            t, n = jax.lax.while_loop(
-                lambda ls: (objective(w - ls[0] * d) > f0 - 1e-4 * ls[0] * slope) & (ls[1] < 50),
-                lambda ls: (0.5 * ls[0], ls[1] + 1),
-                (jnp.asarray(1.0), jnp.asarray(0)),
-            )
-            w_new = w - t * d
-            done = jnp.max(jnp.abs(t * d)) <= xtol * (1.0 + jnp.max(jnp.abs(w_new)))
-            return w_new, it + 1, done, nls + n
-
-        w, it, _, nls = jax.lax.while_loop(
-            lambda c: (~c[2]) & (c[1] < max_iter),
-            newton,
-            (weights, jnp.asarray(0), jnp.asarray(False), jnp.asarray(0)),
-        )
-        jax.debug.callback(lambda a, b: counts.append((int(a), int(b))), it, nls)
+    def counted(*args: Any, **kw: Any) -> Any:
+        w, it = original(*args, **kw, iterations=True)
+        jax.debug.callback(lambda a: counts.append(int(a)), it)
         return w
 
     critic_module.prox_step = counted
@@ -315,13 +286,10 @@ def newton_iterations(env: dict[str, Any], seconds: float) -> dict[str, float]:
         )
     finally:
         critic_module.prox_step = original
-    c = np.asarray(counts, dtype=float)
-    return {"newton_per_step": float(c[:, 0].mean()), "halvings_per_step": float(c[:, 1].mean())}
+    return {"newton_per_step": float(np.mean(counts))}
 
 
-def flops_per_step(
-    n: int, m: int, n_basis: int, k: int, iters: float, halvings: float
-) -> dict[str, float]:
+def flops_per_step(n: int, m: int, n_basis: int, k: int, iters: float) -> dict[str, float]:
     """Floating-point operations per step, counted from the main operations (a
     transcendental counts as one; estimates, not hardware counters)."""
     rows = k + 1
@@ -334,14 +302,14 @@ def flops_per_step(
         resid + 2 * rows * n_basis + 2 * rows * n_basis * n_basis + n_basis**3 // 3 + 2 * n_basis**2
     )
     newton_batched = newton_single - 2 * rows * n_basis * n_basis + rows * n_basis * (n_basis + 1)
-    per_iter_ls = resid
+    per_iter_ls = resid  # the line's direction Ωd and its trials (a few vector operations)
     outside = basis + policy + cost_window + rk4
     return {
         "outside_critic": outside,
         "newton_iteration_single": newton_single,
         "newton_iteration_batched": newton_batched,
-        "per_step_single": outside + iters * newton_single + (iters + halvings) * per_iter_ls,
-        "per_step_batched": outside + iters * newton_batched + (iters + halvings) * per_iter_ls,
+        "per_step_single": outside + iters * (newton_single + per_iter_ls),
+        "per_step_batched": outside + iters * (newton_batched + per_iter_ls),
     }
 
 
@@ -421,7 +389,7 @@ def main() -> None:
         / report["batched"]["one_by_one"]["run_seconds_per_wall_second"]
     )
     report["machine_throughput"] = mt
-    fl = flops_per_step(4, 2, 10, 200, it["newton_per_step"], it["halvings_per_step"])
+    fl = flops_per_step(4, 2, 10, 200, it["newton_per_step"])
     report["flops_per_step_estimate"] = fl
     peak = peak_gflops()
     report["peak"] = peak

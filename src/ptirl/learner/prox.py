@@ -112,7 +112,8 @@ def prox_step(
     stack: jnp.ndarray | None = None,
     max_iter: int = 40,
     xtol: float = 1e-12,
-) -> jnp.ndarray:
+    iterations: bool = False,
+) -> Any:
     """One implicit step of ``Ẇ = −∇L`` with step ``step = α h``.
 
     Minimises ``Σ_j mask_j Σ_q |ω_jᵀW + c_j|^{q+1}/(q+1) + ‖W − weights‖²/(2·step)``.
@@ -127,11 +128,12 @@ def prox_step(
         quadratic loss (then one Newton iteration is exact).
     stack : optional (M − 1, N) rows that come before ``omega`` (a replay stack); the same
         problem, passed without concatenating it.
+    iterations : also return the number of Newton iterations taken: ``(W⁺, iterations)``.
     """
     omega = jnp.asarray(omega, dtype=jnp.float64)
     if stack is None:
         stack, omega = omega[:-1], omega[-1]
-    return batched_prox_step(
+    w, it = batched_prox_step(
         jnp.asarray(weights, dtype=jnp.float64)[None],
         omega[None],
         jnp.asarray(target)[None],
@@ -141,7 +143,9 @@ def prox_step(
         stack=jnp.asarray(stack, dtype=jnp.float64),
         max_iter=max_iter,
         xtol=xtol,
-    )[0]
+        iterations=True,
+    )
+    return (w[0], it[0]) if iterations else w[0]
 
 
 #: Lanes still in their line search are gathered once at most ``B // GROUP_DIVISOR`` are.
@@ -355,6 +359,7 @@ def batched_prox_step(
     stack: Any = None,
     max_iter: int = 40,
     xtol: float = 1e-12,
+    iterations: bool = False,
 ) -> Any:
     """:func:`prox_step` for a batch (leading axis of every argument).
 
@@ -365,6 +370,7 @@ def batched_prox_step(
 
     ``stack``: the ``(k, N)`` rows shared by every lane; then ``omega`` is ``(B, N)``, the
     online row of each lane (the problem's rows are ``stack`` followed by it).
+    ``iterations``: also return each lane's number of Newton iterations, ``(W⁺, (B,))``.
     """
     shared = None
     if stack is not None:
@@ -373,7 +379,8 @@ def batched_prox_step(
     lanes = _Lanes(weights, omega, target, mask.astype(weights.dtype), 1.0 / step)
     size = weights.shape[0]
     state = (weights, jnp.zeros(size, dtype=jnp.int32), jnp.zeros(size, dtype=bool))
-    return _halving(state, lanes, shared, exponents, max_iter=max_iter, xtol=xtol)[0]
+    w, it, _ = _halving(state, lanes, shared, exponents, max_iter=max_iter, xtol=xtol)
+    return (w, it) if iterations else w
 
 
 def _halving(
