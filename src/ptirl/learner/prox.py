@@ -90,7 +90,7 @@ def loss_terms(e: Any, exponents: tuple[float, ...], *, fast: bool = False) -> t
 
     The curvature ``Σ_q q |e|^{q-1}`` is taken at ``max(|e|, E_FLOOR)``. ``fast``: powers by
     :func:`_power` (``sqrt`` and products for half-integer powers, a few ulp from ``pow``),
-    as the batched step evaluates them.
+    as the Newton iterations evaluate them.
     """
     pw = _power if fast else _pow
     abs_e = jnp.abs(e)
