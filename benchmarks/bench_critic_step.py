@@ -30,9 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ptirl import PaperAttack, PaperDisturbance
 from ptirl.learner import prox_step
-from ptirl.simulate import make_simulator
 
 sys.path.insert(0, str(Path(__file__).parent))
 from paper_controller import median_seconds, paper_controller
@@ -86,13 +84,9 @@ def main() -> None:
     args = ap.parse_args()
 
     paper = paper_controller()
-    sc, plant, ctrl = paper.scenario, paper.plant, paper.controller
-    state0 = ctrl.init(paper.w0, paper.stack)
+    ctrl = paper.controller
     n = args.steps
-    run = make_simulator(
-        plant, ctrl, attack=PaperAttack(), disturbance=PaperDisturbance(), n_steps=n - 1
-    )
-    _, rec = run(jnp.asarray(sc.simulation.x0), state0)
+    rec = paper.records(n)
     # the problems: the weights before each update and the online row of its window
     w_before = np.concatenate([np.asarray(paper.w0)[None], np.asarray(rec.weights)[: n - 1]])
     online, target, valid = (np.asarray(a)[:n] for a in (rec.omega, rec.target, rec.window_valid))

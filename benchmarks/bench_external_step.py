@@ -38,9 +38,6 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from ptirl import PaperAttack, PaperDisturbance
-from ptirl.simulate import make_simulator
-
 sys.path.insert(0, str(Path(__file__).parent))
 from paper_controller import median_seconds, paper_controller
 
@@ -57,10 +54,7 @@ def main() -> None:
     state0 = ctrl.init(paper.w0, paper.stack)
     dt, n = sc.simulation.dt, args.steps
     # the measured states: a closed-loop run of the plant (the learner never sees f)
-    run = make_simulator(
-        plant, ctrl, attack=PaperAttack(), disturbance=PaperDisturbance(), n_steps=n - 1
-    )
-    _, records = run(jnp.asarray(sc.simulation.x0), state0)
+    records = paper.records(n)
     xs = np.asarray(records.x)[:n]
     ts = np.arange(n) * dt
     gs = np.stack([np.asarray(plant.input_map(jnp.asarray(x))) for x in xs])

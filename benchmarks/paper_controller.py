@@ -14,11 +14,12 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from ptirl import BUILTIN, DesignResult, IRLController, Scenario
+from ptirl import BUILTIN, DesignResult, IRLController, PaperAttack, PaperDisturbance, Scenario
 from ptirl.experiments import runner as R
 from ptirl.experiments.protocol import build_stack
 from ptirl.learner import ReplayStack
 from ptirl.plants import ControlAffinePlant
+from ptirl.simulate import make_simulator
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,20 @@ class PaperController:
     controller: IRLController
     w0: jnp.ndarray
     stack: ReplayStack
+
+    def records(self, n_samples: int) -> Any:
+        """The per-sample records (``ptirl.simulate.StepRecord``) of ``n_samples`` samples of
+        the closed loop from the scenario's x0 under the paper's attack and disturbance,
+        starting from ``w0`` and the stack."""
+        run = make_simulator(
+            self.plant,
+            self.controller,
+            attack=PaperAttack(),
+            disturbance=PaperDisturbance(),
+            n_steps=n_samples - 1,
+        )
+        state0 = self.controller.init(self.w0, self.stack)
+        return run(jnp.asarray(self.scenario.simulation.x0), state0)[1]
 
 
 def paper_controller(name: str = "paper-tp2.2") -> PaperController:
