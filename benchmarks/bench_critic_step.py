@@ -7,11 +7,11 @@ closed loop under the paper's attack; at each sample the weights before the upda
 rows of the loss are recorded. The step is timed in one ``lax.scan`` over the problems.
 
 The exact minimiser of each problem is computed independently in NumPy's extended
-precision (``np.longdouble``): Newton iterations from the step's answer, each with an exact
-line search (bisection of the directional derivative, 64 halvings), until the gradient is
-at the rounding of extended precision. The problem is strongly convex with modulus
-``1/(α h)``, so ``‖W − W*‖ ≤ α h ‖∇(W)‖``: the script prints that bound for the
-reference (``reference_bound_max``).
+precision (``np.longdouble``, 80-bit on x86-64 Linux; where it is float64 the reference is
+not more precise than the step): five Newton iterations from the step's answer, each with
+an exact line search (bisection of the directional derivative, 64 halvings). The problem
+is strongly convex with modulus ``1/(α h)``, so ``‖W − W*‖ ≤ α h ‖∇(W)‖``: the script
+prints that bound for the reference (``reference_bound_max``).
 Reported: the error ``max_i |W_i − W*_i|`` per problem (max, quantiles, counts above 1e-9
 and 1e-12) and the microseconds per step.
 

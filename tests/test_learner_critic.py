@@ -40,6 +40,21 @@ def test_quadratic_prox_is_the_linear_solve() -> None:
     )
     want = np.linalg.solve(omega.T @ omega + np.eye(len(w0)) / step, w0 / step - omega.T @ target)
     np.testing.assert_allclose(got, want, rtol=1e-10)
+    # one Newton iteration is exact, the second sees a step below the tolerance and stops,
+    # whatever the sign of the rounding of the slope at the Newton step (twelve problems)
+    noise = np.random.default_rng(10).normal(size=(12, len(target)))
+    counts = jax.vmap(
+        lambda c: prox_step(
+            jnp.asarray(w0),
+            jnp.asarray(omega),
+            c,
+            jnp.ones(len(target), bool),
+            step,
+            (1.0,),
+            iterations=True,
+        )[1]
+    )(jnp.asarray(target + 0.01 * noise))
+    assert np.all(np.asarray(counts) == 2), counts
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
@@ -65,14 +80,18 @@ def test_two_power_prox_minimises_its_objective(seed: int) -> None:
     np.testing.assert_allclose(got, ref, atol=1e-4)
 
 
-def _known_prox_problem(seed: int, k: int = 200, n: int = 10, step: float = 10.6):
+def _known_prox_problem(
+    seed: int, k: int = 200, n: int = 10, step: float = 10.6, rows_seed: int | None = None
+):
     """A prox problem whose minimiser ``W*`` is known: the residuals at ``W*`` are chosen
     (three of them exactly 0, where ``|e|^{1.5}`` has infinite curvature) and ``W⁻`` is set
     by the optimality condition ``Σ mask ω g(e*) + (W* − W⁻)/step = 0``. The paper's sizes
-    and stiffness (``α_c h ≈ 10.6``)."""
+    and stiffness (``α_c h ≈ 10.6``). ``rows_seed``: draw the rows from another seed (lanes
+    that share a stack)."""
     exponents = (0.5, 2.0)
-    rng = np.random.default_rng(seed)
-    omega = 0.1 * rng.normal(size=(k + 1, n))
+    rows = np.random.default_rng(seed if rows_seed is None else rows_seed)
+    omega = 0.1 * rows.normal(size=(k + 1, n))
+    rng = np.random.default_rng([seed, 1])
     w_star = rng.normal(size=n)
     e_star = 0.05 * rng.normal(size=k + 1)
     e_star[rng.choice(k + 1, 3, replace=False)] = 0.0
@@ -86,21 +105,29 @@ def _known_prox_problem(seed: int, k: int = 200, n: int = 10, step: float = 10.6
 
 @pytest.mark.parametrize("seed", range(4))
 def test_prox_step_finds_a_known_minimiser_where_residuals_vanish(seed: int) -> None:
-    """To 1e-10 (1 + ‖W*‖∞), one problem and a batch (the Armijo line search of the solver
-    before 2026-12-24 stopped 5e-7 to 3e-6 away on these problems)."""
+    """To 1e-10 (1 + ‖W*‖∞) (the Armijo line search of the solver before 2026-12-24
+    stopped 5e-7 to 3e-6 away on problems like these)."""
     *args, step, exponents, w_star = _known_prox_problem(seed)
     got = np.asarray(jax.jit(lambda *a: prox_step(*a, step, exponents))(*args))
-    tol = 1e-10 * (1.0 + np.max(np.abs(w_star)))
-    assert np.max(np.abs(got - w_star)) <= tol
-    w_minus, omega, target, mask = args
-    batch = jax.jit(lambda *a: batched_prox_step(*a, exponents, stack=jnp.asarray(omega[:-1])))(
-        jnp.asarray(np.stack([w_minus, w_minus])),
-        jnp.asarray(np.stack([omega[-1], omega[-1]])),
-        jnp.asarray(np.stack([target, target])),
-        jnp.asarray(np.stack([mask, mask])),
-        jnp.full(2, step),
-    )
-    assert np.max(np.abs(np.asarray(batch) - w_star)) <= tol
+    assert np.max(np.abs(got - w_star)) <= 1e-10 * (1.0 + np.max(np.abs(w_star)))
+
+
+@pytest.mark.slow
+def test_batched_prox_step_finds_each_lanes_known_minimiser() -> None:
+    """Twelve lanes, different minimisers: with the rows per lane, and with a stack shared by
+    the lanes (more than ``GROUP_DIVISOR`` lanes, so the gathered line searches run)."""
+    problems = [_known_prox_problem(s) for s in range(12)]
+    shared = [_known_prox_problem(s, rows_seed=99) for s in range(12)]
+    for batch, stack in ((problems, None), (shared, jnp.asarray(shared[0][1][:-1]))):
+        w_minus, omega, target, mask, step, exponents, w_star = (
+            np.stack(a) if i != 5 else a[0] for i, a in enumerate(zip(*batch, strict=True))
+        )
+        rows = omega if stack is None else omega[:, -1]
+        got = jax.jit(lambda *a, s=stack, e=exponents: batched_prox_step(*a, e, stack=s))(
+            *(jnp.asarray(a) for a in (w_minus, rows, target, mask, step))
+        )
+        err = np.max(np.abs(np.asarray(got) - w_star), axis=1)
+        assert np.all(err <= 1e-10 * (1.0 + np.max(np.abs(w_star), axis=1))), err
 
 
 def _flow(critic, omega, target, w0, dt, n):

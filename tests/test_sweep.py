@@ -63,10 +63,9 @@ assert 'lambda_x = "design"' in SMALL  # the replacements found their lines
 assert "r_x = 0.3" in SMALL
 
 RTOL = 1e-9
-# The critic's damped-Newton solve stops when a step is below 1e-12 (1 + ‖W‖∞), and its
-# Armijo accept/reject decisions are discontinuous in rounding: two float implementations
-# (batched products and sqrt-based powers here, matrix-vector products and pow there) stop
-# at slightly different iterates. The states agree to RTOL; the weights and inputs to this.
+# The critic's damped-Newton solve stops when a step is below 1e-12 (1 + ‖W‖∞); the batched
+# and the one-by-one runs differ by the rounding of their products, which a run carries
+# along. The states agree to RTOL; the weights and inputs to this.
 RTOL_CRITIC = 1e-7
 
 
@@ -153,9 +152,8 @@ def test_batched_prox_step_equals_prox_step_lane_by_lane() -> None:
     # plain vmap of prox_step: every lane iterates as prox_step does on its own
     refs = jax.jit(jax.vmap(lambda *a: prox_step(*a, exponents)))(w, omega, target, mask, step)
     for i, ref in enumerate(np.asarray(refs)):
-        # both stop when a Newton step is below 1e-12 (1 + ‖W‖∞); near the kink of |e|^1.5
-        # Newton converges slowly and the Armijo decisions depend on rounding, so the two
-        # stop within about 1e-9 (1 + ‖W‖∞) of each other
+        # both stop when a Newton step is below 1e-12 (1 + ‖W‖∞), from iterates that differ
+        # by the rounding of the batched products
         atol = RTOL_CRITIC / 10 * (1.0 + float(np.max(np.abs(ref))))
         np.testing.assert_allclose(shared[i], ref, rtol=RTOL, atol=atol)
         np.testing.assert_allclose(general[i], ref, rtol=RTOL, atol=atol)

@@ -226,9 +226,9 @@ class IRLController:
         ``z = flat.z0`` first; ``flat.state(z)`` gives the :class:`ControllerState` back.
 
         A compiled call's cost from Python grows with the number of arrays passed in and
-        out: the state is 14 arrays, and its dispatch alone cost more than the step's own
-        compute (``benchmarks/bench_external_step.py``). One vector in, one vector and the
-        applied input out, keep it near that of an empty call. The integer and boolean parts
+        out: the state is 14 arrays, and their handling alone cost more than the step's own
+        compute (``benchmarks/bench_external_step.py``, docs/results.md); one vector in, one
+        vector and the applied input out, remove that part. The integer and boolean parts
         of the state (sample counters, the stack's filled flags) travel as exact float64
         values. ``g``, ``k``: the maps at ``x`` as numbers, or both left out (:meth:`step`).
         """

@@ -26,7 +26,9 @@ docs/results.md ("The critic's implicit step") measures both against a minimiser
 in extended precision.
 
 The iterations stop when a step is below ``xtol (1 + ‖W‖∞)`` (``xtol = 1e-12``) or after
-``max_iter`` (40) iterations.
+``max_iter`` (40) iterations. A line search that finds no point with ``s ≥ 0`` in
+``MAX_TRIALS`` trials (``s`` is then rounding noise: the iterate is at the minimiser to
+rounding) takes no step, and the iterations stop there.
 
 Batched step. Under a plain ``vmap`` the ``while_loop`` runs every lane until the slowest
 lane of the batch is done. :func:`batchable_prox_step` is :func:`prox_step` with
@@ -264,7 +266,9 @@ def _newton_lanes(
         def ls_body(c: tuple[Any, ...]) -> tuple[Any, ...]:
             lo, hi, s_lo, s_hi, side, n, act, s0 = c
             t = lo + (hi - lo) * s_lo / (s_lo - s_hi)
-            t = jnp.clip(t, lo + 1e-3 * (hi - lo), hi - 1e-3 * (hi - lo))
+            # away from lo only (a point near hi is how a slight overshoot of the Newton
+            # step is found; Illinois moves a stalled end)
+            t = jnp.clip(t, lo + 1e-3 * (hi - lo), hi)
             s_t = rate(ln, line, t)
             left = s_t >= 0.0
             # Illinois: a side kept twice in a row has its rate halved
