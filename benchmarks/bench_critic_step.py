@@ -20,9 +20,6 @@ and 1e-12) and the microseconds per step.
 
 from __future__ import annotations
 
-import argparse
-import json
-import platform
 import sys
 from pathlib import Path
 
@@ -33,7 +30,7 @@ import numpy as np
 from ptirl.learner import prox_step
 
 sys.path.insert(0, str(Path(__file__).parent))
-from paper_controller import median_seconds, paper_controller
+from paper_controller import machine, median_seconds, paper_controller, report_out, step_arguments
 
 
 def exact_minimiser(
@@ -77,11 +74,7 @@ def exact_minimiser(
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=4000)
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--json", type=Path, default=None)
-    args = ap.parse_args()
+    args = step_arguments(__doc__ or "", 4000)
 
     paper = paper_controller()
     ctrl = paper.controller
@@ -122,9 +115,7 @@ def main() -> None:
         )
         errors[i] = float(np.max(np.abs(got[i] - ref.astype(np.float64))))
     report = {
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
-        "device": str(jax.devices()[0]),
-        "jax": jax.__version__,
+        **machine(),
         "problems": n,
         "basis_size": ctrl.basis.size,
         "stack_size": stack.size,
@@ -138,10 +129,7 @@ def main() -> None:
         "above_1e-12": int(np.sum(errors > 1e-12)),
         "reference_bound_max": float(step * grads.max()),
     }
-    for key, value in report.items():
-        print(f"{key:22s} {value:.4g}" if isinstance(value, float) else f"{key:22s} {value}")
-    if args.json is not None:
-        args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    report_out(report, args.json)
 
 
 if __name__ == "__main__":

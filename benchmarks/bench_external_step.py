@@ -27,27 +27,19 @@ invocation (these machines are shared and noisy).
 
 from __future__ import annotations
 
-import argparse
-import json
-import platform
 import sys
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.flatten_util import ravel_pytree
 
 sys.path.insert(0, str(Path(__file__).parent))
-from paper_controller import median_seconds, paper_controller
+from paper_controller import machine, median_seconds, paper_controller, report_out, step_arguments
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--json", type=Path, default=None)
-    args = ap.parse_args()
+    args = step_arguments(__doc__ or "", 2000)
 
     paper = paper_controller()
     sc, plant, ctrl = paper.scenario, paper.plant, paper.controller
@@ -100,7 +92,7 @@ def main() -> None:
     per = {"scan": t_scan / n * 1e6}
     # where the loop's time goes: a compiled call that computes nothing, with the
     # controller's state (its pytree of arrays) in and out, and with one flat array instead
-    for name, carry in (("dispatch_state", state0), ("dispatch_flat", ravel_pytree(state0)[0])):
+    for name, carry in (("dispatch_state", state0), ("dispatch_flat", flat.z0)):
         noop = jax.jit(lambda c, t, x: (c, x[:2]))
 
         def calls(noop=noop, carry=carry) -> None:
@@ -117,9 +109,7 @@ def main() -> None:
     np.testing.assert_allclose(flat_loop(), u_scan, rtol=1e-9, atol=1e-12)  # and compile
     per["flat"] = median_seconds(flat_loop, args.repeat) / n * 1e6
     report = {
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
-        "device": str(jax.devices()[0]),
-        "jax": jax.__version__,
+        **machine(),
         "steps": n,
         "basis_size": ctrl.basis.size,
         "stack_size": sc.design.stack_size,
@@ -136,10 +126,7 @@ def main() -> None:
         "empty_call_with_state_us": per["dispatch_state"],
         "empty_call_with_flat_state_us": per["dispatch_flat"],
     }
-    for key, value in report.items():
-        print(f"{key:28s} {value:.4g}" if isinstance(value, float) else f"{key:28s} {value}")
-    if args.json is not None:
-        args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    report_out(report, args.json)
 
 
 if __name__ == "__main__":

@@ -12,8 +12,6 @@ seconds and scaled to 12 s (its cost per step is constant).
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import statistics
 import sys
 import time
@@ -31,7 +29,7 @@ from ptirl.simulate import make_simulator
 
 sys.path.insert(0, str(Path(__file__).parent))
 import numpy_reference
-from paper_controller import paper_controller
+from paper_controller import machine, paper_controller, report_out
 
 
 def main() -> None:
@@ -77,10 +75,8 @@ def main() -> None:
     np_per_step = (time.perf_counter() - t2) / (n_np + 1)
 
     report = {
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        **machine(),
         "cpus": jax.local_device_count(),
-        "device": str(jax.devices()[0]),
-        "jax": jax.__version__,
         "steps": n_steps + 1,
         "basis_size": ctrl.basis.size,
         "stack_size": sc.design.stack_size,
@@ -93,10 +89,7 @@ def main() -> None:
         "numpy_12s_estimate_s": np_per_step * (n_steps + 1),
         "speedup_vs_numpy": np_per_step * (n_steps + 1) / wall,
     }
-    for key, val in report.items():
-        print(f"{key:24s} {val if not isinstance(val, float) else f'{val:.4g}'}")
-    if args.json:
-        args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    report_out(report, args.json)
 
 
 if __name__ == "__main__":

@@ -1,16 +1,21 @@
 """What the benchmarks share: the paper's controller at its sizes (``paper-tp2.2``: N = 10,
 k = 200) with a stable fixed start ``w0`` and a replay stack from 600 windows under it, so
 that every timed loop runs the whole horizon (the default protocol's outcome is not what is
-timed), and the median of repeated timings."""
+timed), the median of repeated timings, and the machine header and output of a report."""
 
 from __future__ import annotations
 
+import argparse
+import json
+import platform
 import statistics
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -85,3 +90,32 @@ def median_seconds(fn: Callable[[], Any], repeat: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def step_arguments(doc: str, steps: int) -> argparse.Namespace:
+    """``--steps`` (default ``steps``), ``--repeat`` (3) and ``--json FILE``, parsed."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=steps)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", type=Path, default=None)
+    return ap.parse_args()
+
+
+def machine() -> dict[str, Any]:
+    """The machine, device and JAX version a report was measured with."""
+    return {
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "device": str(jax.devices()[0]),
+        "jax": jax.__version__,
+    }
+
+
+def report_out(report: dict[str, Any], path: Path | None) -> None:
+    """Print ``report`` a line per key (floats to 4 digits) and write it as JSON to ``path``."""
+    width = max(map(len, report)) + 2
+    for key, value in report.items():
+        print(
+            f"{key:{width}s}{value:.4g}" if isinstance(value, float) else f"{key:{width}s}{value}"
+        )
+    if path is not None:
+        path.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
