@@ -31,6 +31,7 @@ nav:
       - A sweep and the minimum feasible deadline: tutorials/sweep.md
       - The controller outside ptirl: tutorials/outside_simulator.md
       - A Gymnasium environment: tutorials/gymnasium_env.md
+      - A MuJoCo model as the plant: tutorials/mujoco_model.md
   - Architecture: architecture.md
   - Theory to code: theory-to-code.md
   - Choices the paper leaves open: choices.md

@@ -71,6 +71,7 @@ TUTORIAL_LIST = (
     ("sweep.py", ()),
     ("outside_simulator.py", ()),
     ("gymnasium_env.py", ()),
+    ("mujoco_model.py", ()),
 )
 MAX_TESTS_SHOWN = 3
 

@@ -45,6 +45,7 @@ The pieces, to build a controller by hand:
   :class:`~ptirl.plants.manipulator.TwoLinkManipulator`,
   :class:`~ptirl.plants.linear.LinearPlant`,
   :class:`~ptirl.plants.benchmark.VamvoudakisLewis2010`,
+  :class:`~ptirl.plants.mjcf.MujocoPlant` (an MJCF model, ``ptirl[mujoco]``),
   :func:`~ptirl.plants.base.load_plant`, :func:`~ptirl.plants.base.validate_plant`;
 * signals: :class:`~ptirl.signals.Signal`, :class:`~ptirl.signals.ZeroSignal`,
   :class:`~ptirl.signals.FunctionSignal`, :class:`~ptirl.signals.DecayingMultiSine`,
@@ -135,6 +136,7 @@ if TYPE_CHECKING:  # what the lazy names below are, for type checkers and IDEs
     from ptirl.plants import (
         ControlAffinePlant,
         LinearPlant,
+        MujocoPlant,
         TwoLinkManipulator,
         VamvoudakisLewis2010,
         load_plant,
@@ -205,6 +207,7 @@ _LAZY: dict[str, tuple[str, str]] = {
         "ptirl.plants",
         "ControlAffinePlant",
         "LinearPlant",
+        "MujocoPlant",
         "TwoLinkManipulator",
         "VamvoudakisLewis2010",
         "load_plant",
@@ -256,6 +259,7 @@ __all__ = [
     "GradientCritic",
     "IRLController",
     "LinearPlant",
+    "MujocoPlant",
     "MultiSineProbe",
     "PaperAttack",
     "PaperDisturbance",

@@ -94,8 +94,19 @@ def plant_rhs(
     """``(t, x) ↦ f(x) + g(x)(u + a(t)) + k(x) d(t)`` with the input ``u`` held.
 
     A signal given as ``None`` is absent: its term is left out (not added as zeros), so an
-    input-only loop evaluates ``f(x) + g(x) u``.
+    input-only loop evaluates ``f(x) + g(x) u``; a plant with ``fused_dynamics`` is evaluated
+    by one ``plant.dynamics(x, u + a(t), 0, d(t))`` call (zeros for absent signals).
     """
+
+    if plant.fused_dynamics:
+        no_disturbance = jnp.zeros(plant.n_disturbance)
+
+        def joint(tau: Any, z: jnp.ndarray) -> jnp.ndarray:
+            v = u if attack is None else u + attack(tau)
+            d = no_disturbance if disturbance is None else disturbance(tau)
+            return plant.dynamics(z, v, jnp.zeros_like(v), d)
+
+        return joint
 
     def rhs(tau: Any, z: jnp.ndarray) -> jnp.ndarray:
         v = u if attack is None else u + attack(tau)

@@ -50,6 +50,7 @@ from ptirl.plants import (
     validate_plant,
 )
 from ptirl.plants.base import ControlAffinePlant
+from ptirl.plants.mjcf import MujocoPlant
 from ptirl.signals import (
     MultiSineProbe,
     PaperAttack,
@@ -86,6 +87,7 @@ _PLANTS: dict[str, Callable[..., ControlAffinePlant]] = {
     "manipulator": TwoLinkManipulator,
     "linear": LinearPlant,
     "vamvoudakis-lewis": VamvoudakisLewis2010,
+    "mujoco": MujocoPlant,
 }
 
 
@@ -120,6 +122,8 @@ def construct_plant(sc: Scenario) -> ControlAffinePlant:
         if spec.model in _PLANTS:
             if spec.model == "linear":
                 params = {key: np.asarray(val, dtype=float) for key, val in params.items()}
+            if spec.model == "mujoco" and isinstance(params.get("equilibrium"), list):
+                params["equilibrium"] = tuple(params["equilibrium"])
             plant = _PLANTS[spec.model](**params)
         else:
             plant = load_plant(spec.model, **params)

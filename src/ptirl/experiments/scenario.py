@@ -118,12 +118,15 @@ class PlantSpec(BaseModel):
     model_config = _CFG
     model: str = Field(
         "manipulator",
-        description='built-in "manipulator" | "linear" | "vamvoudakis-lewis", or a user class '
-        'as "package.module:ClassName"',
+        description='built-in "manipulator" | "linear" | "vamvoudakis-lewis" | "mujoco" (an MJCF '
+        'model, pip install "ptirl[mujoco]"), or a user class as "package.module:ClassName"',
     )
     params: dict[str, Any] = Field(
         default_factory=dict,
-        description="keyword arguments of the plant class (linear: A, B, E as nested lists)",
+        description="keyword arguments of the plant class (linear: A, B, E as nested lists; "
+        "mujoco: file = the MJCF path, relative to the scenario file, unset: the shipped "
+        'two-link arm; equilibrium = q_eq or keyframe = its name; disturbance = "actuators" | '
+        '"joints")',
     )
 
 
@@ -839,7 +842,21 @@ def load_scenario(source: str | Path) -> Scenario:
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ValueError(f"cannot read scenario file {name}: {exc}") from None
     check_not_empty(data, name)
+    _resolve_plant_file(data, path.parent)
     return validate_scenario(data, source=name)
+
+
+def _resolve_plant_file(data: dict[str, Any], base: Path) -> None:
+    """A MuJoCo plant's relative ``file`` is read from the scenario file's directory."""
+    plant = data.get("plant")
+    if not isinstance(plant, dict) or plant.get("model") != "mujoco":
+        return
+    params = plant.get("params")
+    if not isinstance(params, dict):
+        return
+    file = params.get("file")
+    if isinstance(file, str) and not Path(file).expanduser().is_absolute():
+        params["file"] = str((base / file).resolve())
 
 
 def check_not_empty(data: Mapping[str, Any], source: str) -> None:

@@ -69,6 +69,7 @@ from ptirl.learner import (
 from ptirl.learner.critic import CriticLaw
 from ptirl.learner.search import measured_cost_search
 from ptirl.plants.base import ControlAffinePlant
+from ptirl.plants.mjcf import mjcf_digest
 
 __all__ = [
     "WARM_START_INDEPENDENT",
@@ -247,10 +248,12 @@ def warm_start_key(sc: Scenario) -> str:
     """A fingerprint of everything the warm start of ``sc`` depends on (JSON text): the
     scenario without the fields of :data:`WARM_START_INDEPENDENT`, with the slope of the
     sliding cones (``basis.sliding_factors``) in it, which reads the bank radius, ``r_x`` and
-    the deadline."""
+    the deadline, and a MuJoCo plant's MJCF file's SHA-256 (an edited model is a new plant)."""
     data = sc.model_dump(mode="json")
     if sc.basis.sliding_factors:
         data["basis"]["sliding_slope"] = sliding_slope(sc)
+    if sc.plant.model == "mujoco":
+        data["plant"]["mjcf_sha256"] = mjcf_digest(sc.plant.params.get("file"))
     for section, names in WARM_START_INDEPENDENT.items():
         target = data
         for part in section.split(".") if section else ():

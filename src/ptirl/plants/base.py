@@ -9,7 +9,7 @@ from __future__ import annotations
 import abc
 import inspect
 from collections.abc import Callable
-from typing import Any, cast
+from typing import Any, ClassVar, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -40,6 +40,10 @@ class ControlAffinePlant(abc.ABC):
     n_state: int
     n_input: int
     n_disturbance: int
+    #: ``True``: the simulator evaluates ``ẋ`` by one :meth:`dynamics` call per RK4 stage
+    #: instead of the three maps (a plant whose every evaluation is a call to an outside
+    #: simulator, such as :class:`ptirl.plants.mjcf.MujocoPlant`).
+    fused_dynamics: ClassVar[bool] = False
 
     @abc.abstractmethod
     def drift(self, x: jax.Array) -> jax.Array:
