@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -78,6 +79,27 @@ def test_ptirls_rk4_on_mujocos_rates_is_mujocos_own_rk4(arm: MujocoPlant) -> Non
         data.ctrl[:] = u
         mujoco.mj_step(model, data)
         np.testing.assert_allclose(x, np.concatenate([data.qpos, data.qvel]), atol=1e-11)
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.0025])
+def test_the_mujoco_integrator_measures_each_sample_by_mj_step(arm: MujocoPlant, dt: float) -> None:
+    """``integrator = "mujoco"``: one sample is ⌈dt / timestep⌉ RK4 steps of MuJoCo (the
+    shipped model's integrator), the same as as many of ptirl's RK4 steps on MuJoCo's rates."""
+    measured = MujocoPlant(integrator="mujoco")
+    assert measured.sampled
+    assert not arm.sampled
+    validate_plant(measured)
+    rng = np.random.default_rng(2)
+    X, V, D = rng.uniform(-1, 1, (5, 4)), rng.normal(size=(5, 2)), rng.normal(size=(5, 2))
+    got = jax.jit(jax.vmap(lambda x, v, d: measured.sample(x, v, d, dt)))(X, V, D)
+    steps = round(dt / 0.001 + 0.49)
+
+    def ptirl_rk4(x: jax.Array, v: jax.Array) -> jax.Array:
+        for _ in range(steps):
+            x = rk4_step(arm, 0.0, x, v, dt / steps)
+        return x
+
+    np.testing.assert_allclose(got, jax.vmap(ptirl_rk4)(X, V + D), rtol=0, atol=1e-12)
 
 
 def test_an_equilibrium_and_joint_disturbances(tmp_path: Path) -> None:
@@ -187,8 +209,8 @@ SMALL = {
 }
 
 
-def _run(tmp_path: Path, name: str, model: str) -> tuple[dict, dict[str, np.ndarray]]:
-    sc = updated(BUILTIN["paper-tp2.2"], {**SMALL, "name": name, "plant": {"model": model}})
+def _run(tmp_path: Path, name: str, model: str, **more: Any) -> tuple[dict, dict[str, np.ndarray]]:
+    sc = updated(BUILTIN["paper-tp2.2"], {**SMALL, "name": name, "plant": {"model": model}, **more})
     path = tmp_path / f"{name}.toml"
     path.write_text(scenario_to_toml(sc), encoding="utf-8")
     out = tmp_path / name
@@ -212,3 +234,16 @@ def test_the_protocol_on_mujoco_learns_what_it_learns_on_the_built_in_arm(
     assert np.max(np.abs(mj_traj["u"])) < 8.0
     for key in ("state_norm_at_deadline", "max_abs_u", "final_state_norm"):
         assert mj["metrics"][key] == pytest.approx(ref["metrics"][key], rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.slow
+def test_the_protocol_measured_by_mj_step_learns_the_same(tmp_path: Path) -> None:
+    """``integrator = "mujoco"`` against ptirl's RK4 on MuJoCo's rates, with no attack or
+    disturbance (which the measured plant holds over each sample): the same run to 1e-9."""
+    quiet = {"signals": {"attack": "zero", "disturbance": "zero"}}
+    plant = {"model": "mujoco", "params": {"integrator": "mujoco"}}
+    measured, m_traj = _run(tmp_path, "measured", "mujoco", **quiet, plant=plant)
+    rates, r_traj = _run(tmp_path, "rates", "mujoco", **quiet)
+    assert measured["status"] == rates["status"] == "ok"
+    for key in ("x", "u", "weights"):
+        np.testing.assert_allclose(m_traj[key], r_traj[key], rtol=0, atol=1e-9, err_msg=key)

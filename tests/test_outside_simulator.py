@@ -1,17 +1,19 @@
-"""The controller outside ptirl's simulator: a plain loop around SciPy's ``solve_ivp``.
+"""Your own simulator as the plant: ``docs/tutorials/outside_simulator.py``.
 
-``docs/tutorials/outside_simulator.py`` drives :class:`ptirl.learner.IRLController` through
-``init``/``step`` from a Python loop with zero-order hold, the plant integrated by SciPy
-(RK45, rtol 1e-10) or by one hand-written RK4 step per sample, with a NumPy plant model that
-shares no code with ptirl's. The same controller and replay stack run in ptirl's simulator
-(RK4 at dt = 1 ms). Tolerances, from the measured differences over 0.3 s:
+The tutorial's NumPy arm (no code shared with ptirl's plant) is a ``MeasuredPlant``: the
+protocol of ``ptirl run paper-tp2.2`` measured on it gives the initial weights and the replay
+stack of the protocol on ptirl's own arm (measured 1.1e-14 and 2.4e-15; asserted 1e-9). The
+learning controller is then driven through ``init``/``step`` from a Python loop with
+zero-order hold, the plant integrated by SciPy (RK45, rtol 1e-10) or by one hand-written RK4
+step per sample, against ptirl's simulator (RK4 at dt = 1 ms). Tolerances, from the measured
+differences over 0.3 s:
 
-* critic frozen, RK4 outside: rounding (measured 8e-17 in x) -- asserted 1e-13;
-* critic frozen, RK45 outside: ptirl's RK4 truncation error at 1 ms (measured 1.7e-12 in x,
+* critic frozen, RK4 outside: rounding (measured 2e-16 in x) -- asserted 1e-13;
+* critic frozen, RK45 outside: ptirl's RK4 truncation error at 1 ms (measured 2e-12 in x,
   the same with DOP853 at rtol 1e-12, so it is RK4's error and not RK45's) -- asserted 2e-11;
-* critic learning, either integrator: the implicit critic step's Newton stopping rule
-  (relative step 1e-12) carried on by the learning loop (measured 2-4e-9 in x, 1-2e-6 in u,
-  6e-10 relative in W) -- asserted 1e-7, 2e-5 and 1e-8.
+* critic learning, either integrator: measured 2.5e-12 in x, 4e-11 in u, 7e-13 relative in
+  W (asserted 1e-7, 2e-5 and 1e-8, the bounds from before the critic's exact implicit step,
+  when the Newton stopping rule carried 1e-9 differences on).
 """
 
 from __future__ import annotations
@@ -44,6 +46,15 @@ def test_numpy_plant_matches_ptirl_plant() -> None:
         x, u, t = rng.normal(size=4), rng.normal(size=2), float(rng.uniform(0, 3))
         ref = arm.dynamics(x, u, PaperAttack()(t), PaperDisturbance()(t))
         np.testing.assert_allclose(tutorial.manipulator_rhs(t, x, u), ref, rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.slow
+def test_the_protocol_on_the_outside_plant_is_the_protocol_on_ptirls_arm() -> None:
+    d = tutorial.protocol_differences()
+    assert d["weights"] < 1e-9 * d["scale"], d
+    assert d["stack"] < 1e-9, d
+    assert d["targets"] < 1e-9, d
+    assert d["data_time"] == d["data_time_inside"] > 0, d
 
 
 @pytest.mark.slow

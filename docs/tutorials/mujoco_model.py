@@ -84,7 +84,7 @@ data.qpos[:], data.qvel[:] = plant.q_eq + x0[:2], x0[2:]
 flat = prep.controller.flat_step(prep.controller.init(prep.weights, prep.stack))
 signals = jax.jit(lambda t: prep.attack(t) + prep.disturbance(t))  # a + d, both torques
 z = flat.z0
-n = int(round(scenario.simulation.horizon / dt))
+n = round(scenario.simulation.horizon / dt)
 xs = np.empty((n + 1, 4))
 t0 = time.perf_counter()
 for j in range(n):
@@ -98,7 +98,7 @@ for j in range(n):
     mujoco.mj_step(model, data)
 xs[n] = np.concatenate([data.qpos - plant.q_eq, data.qvel])
 loop = (time.perf_counter() - t0) / n
-k_p = int(round(2.2 / dt))
+k_p = round(2.2 / dt)
 print(f"3. mj_step loop, {n} samples, {loop * 1e6:.0f} µs a sample (controller + MuJoCo):")
 print(
     f"   ‖x(T_p)‖ = {np.linalg.norm(xs[k_p]):.3f} (ptirl's run: {m['state_norm_at_deadline']:.3f};",

@@ -1,13 +1,20 @@
-"""Drive ptirl's learning controller from your own loop: SciPy's ``solve_ivp``, zero-order hold.
+"""Your own simulator as the plant: ptirl's data protocol on it, then the controller in your loop.
 
-ptirl's controller is a pair of pure functions, ``init(weights, stack) -> state`` and
-``step(state, t, x) -> (state, output)``: it needs a measured state and a clock, nothing
-else. Here the plant is integrated by SciPy's adaptive RK45 (a stand-in for any other
-simulator, or for hardware) between samples; the controller's input is held over each sample
-interval (zero-order hold), as a digital controller with a D/A converter would apply it.
+A plant ptirl cannot integrate (another simulator, a Python model, anything that can be set
+to a state and stepped) is a :class:`ptirl.plants.host.MeasuredPlant`: ptirl *measures* it,
+one sample at a time, ``x(t + dt) = measure(x, v, d, dt)`` with the input ``v = u + a`` and
+the disturbance ``d`` held over the sample, and it gives the known maps ``g``, ``k`` as
+numbers. ``prepare_scenario(scenario, plant=...)`` then runs the very protocol of
+``ptirl run`` on it: the data bank, the warm start's policy iteration and the stack selection
+(here, the paper's ``offline-pi`` protocol). The learner never gets a drift, and this plant
+has none to give.
 
-The plant model below is written again in plain NumPy from the paper (``sec:simulation``): it
-shares no code with ptirl's JAX plant, so the comparison at the end is a check of both.
+The plant below is the paper's arm (``sec:simulation``) written again in plain NumPy: it
+shares no code with ptirl's JAX plant, and its own integrator (one RK4 step per sample) is in
+``measure``. The protocol's results are compared with ptirl's own arm. Then the learning
+controller is driven from a plain Python loop around SciPy's ``solve_ivp`` (zero-order hold),
+as a digital controller with a D/A converter would apply it, and compared with ptirl's
+compiled simulator.
 
 Run it::
 
@@ -20,24 +27,20 @@ import time
 from dataclasses import replace
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from ptirl import (
+    BUILTIN,
     ControllerState,
     DecayingMultiSine,
-    DesignParameters,
-    Game,
     IRLController,
     PaperAttack,
     PaperDisturbance,
-    PolynomialBasis,
-    PredefinedTimeCritic,
     TwoLinkManipulator,
+    prepare_scenario,
 )
-from ptirl.design import design
-from ptirl.experiments.protocol import build_stack
+from ptirl.plants.host import MeasuredPlant
 from ptirl.simulate import simulate
 
 DT = 1e-3  # sample time of the controller [s]
@@ -57,47 +60,89 @@ ATTACK = numpy_signal(PaperAttack())
 DISTURBANCE = numpy_signal(PaperDisturbance())
 
 
-def manipulator_rhs(t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """``ẋ = f(x) + g(x)(u + a(t)) + k(x) d(t)`` of the paper's two-link arm, in NumPy."""
-    q1, q2, dq1, dq2 = x
-    c2, s2 = np.cos(q2), np.sin(q2)
-    m11, m12, m22 = 2.70 + 0.70 * c2, 0.80 + 0.35 * c2, 0.80
-    coriolis = np.array(
-        [-0.35 * s2 * dq2 * dq1 - 0.35 * s2 * (dq1 + dq2) * dq2, 0.35 * s2 * dq1**2]
+def mass_inverse(x: np.ndarray) -> np.ndarray:
+    """``M(q)⁻¹`` of the paper's arm for states ``x`` (..., 4): shape (..., 2, 2)."""
+    c2 = np.cos(x[..., 1])
+    m11, m12, m22 = 2.70 + 0.70 * c2, 0.80 + 0.35 * c2, 0.80 + 0.0 * c2
+    det = m11 * m22 - m12 * m12
+    return (
+        np.stack([np.stack([m22, -m12], -1), np.stack([-m12, m11], -1)], -2) / det[..., None, None]
     )
-    damping = np.array([0.12 * dq1, 0.08 * dq2])
-    gravity = np.array([8.5 * np.sin(q1) + 2.6 * np.sin(q1 + q2), 2.6 * np.sin(q1 + q2)])
-    torque = u + ATTACK(t) + DISTURBANCE(t) - coriolis - damping - gravity
-    mass = np.array([[m11, m12], [m12, m22]])
-    return np.concatenate([[dq1, dq2], np.linalg.solve(mass, torque)])
+
+
+def arm_rates(x: np.ndarray, torque: np.ndarray) -> np.ndarray:
+    """``ẋ`` of the paper's arm under joint torques (``u + a + d``), over leading axes."""
+    q1, q2, dq1, dq2 = np.moveaxis(x, -1, 0)
+    s2 = np.sin(q2)
+    coriolis = np.stack(
+        [-0.35 * s2 * dq2 * dq1 - 0.35 * s2 * (dq1 + dq2) * dq2, 0.35 * s2 * dq1**2], -1
+    )
+    damping = np.stack([0.12 * dq1, 0.08 * dq2], -1)
+    g12 = 2.6 * np.sin(q1 + q2)
+    gravity = np.stack([8.5 * np.sin(q1) + g12, g12], -1)
+    qdd = np.einsum("...ij,...j->...i", mass_inverse(x), torque - coriolis - damping - gravity)
+    return np.concatenate([x[..., 2:], qdd], axis=-1)
+
+
+def manipulator_rhs(t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``ẋ = f(x) + g(x)(u + a(t)) + k(x) d(t)``: the arm under the paper's signals at ``t``."""
+    return arm_rates(x, u + ATTACK(t) + DISTURBANCE(t))
+
+
+class OutsideArm(MeasuredPlant):
+    """The NumPy arm as a measured plant: set to ``x``, torques ``v + d`` held, one RK4 step.
+
+    ``batched``: ``measure`` and the maps take a whole batch of states at once (the protocol
+    measures its windows of a bank together).
+    """
+
+    n_state, n_input, n_disturbance = 4, 2, 2
+    batched = True
+
+    def measure(self, x: np.ndarray, v: np.ndarray, d: np.ndarray, dt: float) -> np.ndarray:
+        torque = v + d  # the torque disturbance enters like the input
+        k1 = arm_rates(x, torque)
+        k2 = arm_rates(x + dt / 2 * k1, torque)
+        k3 = arm_rates(x + dt / 2 * k2, torque)
+        k4 = arm_rates(x + dt * k3, torque)
+        return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def known_input_map(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.zeros((*x.shape[:-1], 2, 2)), mass_inverse(x)], axis=-2)
+
+    def known_disturbance_map(self, x: np.ndarray) -> np.ndarray:
+        return self.known_input_map(x)
 
 
 # --------------------------------------------------------------------------- the controller
 
 
 def build_controller(deadline: float = 2.2) -> tuple[IRLController, ControllerState]:
-    """ptirl's controller with the design's gains and a replay stack measured beforehand.
+    """ptirl's controller with the design's gains, its replay stack and initial weights
+    measured on the outside plant by the protocol of ``ptirl run`` (``paper-tp2.2``).
 
-    The controller gets only what a real controller has: the known input and disturbance maps
-    ``g``, ``k`` (functions of ``x``), the cost, the basis and the critic law.
+    The controller gets only what a real controller has: the known maps ``g``, ``k`` (from the
+    outside plant, as numbers), the cost, the basis and the critic law.
     """
-    res = design(DesignParameters(deadline=deadline))
-    arm = TwoLinkManipulator()
-    ctrl = IRLController(
-        basis=PolynomialBasis(4, degrees=(2,)),
-        game=Game.paper(lambda_x=res.lambda_x),
-        input_map=arm.input_map,
-        disturbance_map=arm.disturbance_map,
-        critic=PredefinedTimeCritic.from_design(res),
-        dt=DT,
-        window_steps=round(res.T / DT),
-    )
-    w0 = jnp.asarray([3.0, 0.5, 0.2, 0.1, 2.0, 0.1, 0.2, 0.4, 0.05, 0.3])
-    # The data bank (40 windows of T = 50 ms from states in ‖x‖ <= 1, the 20 most informative
-    # kept) is measured with ptirl's simulator for brevity; on a real plant you would record
-    # the same windows with this very loop before switching the critic on.
-    stack = build_stack(arm, ctrl, w0, k=20, n_windows=40, radius=1.0, rng=np.random.default_rng(0))
-    return ctrl, ctrl.init(w0, stack)
+    prep = prepare_scenario(BUILTIN[f"paper-tp{deadline:g}"], plant=OutsideArm())
+    return prep.controller, prep.controller.init(prep.weights, prep.stack)
+
+
+def protocol_differences(deadline: float = 2.2) -> dict[str, float]:
+    """The protocol on the outside plant against ``ptirl run``'s on ptirl's own arm: largest
+    differences in the initial weights of the run and in the replay stack, and the plant
+    time each spent."""
+    sc = BUILTIN[f"paper-tp{deadline:g}"]
+    outside = prepare_scenario(sc, plant=OutsideArm())
+    inside = prepare_scenario(sc)
+    return {
+        "weights": float(np.max(np.abs(outside.weights - inside.weights))),
+        "stack": float(np.max(np.abs(np.asarray(outside.stack.omega) - inside.stack.omega))),
+        "targets": float(np.max(np.abs(np.asarray(outside.stack.target) - inside.stack.target))),
+        "scale": float(np.max(np.abs(inside.weights))),
+        "data_time": outside.data_time,
+        "data_time_inside": inside.data_time,
+    }
 
 
 # --------------------------------------------------------------------------- the loop
@@ -175,6 +220,14 @@ def differences(mine: dict[str, np.ndarray], traj) -> dict[str, float]:
 
 
 def main() -> None:
+    p = protocol_differences()
+    print("the paper's protocol (`ptirl run paper-tp2.2`'s) measured on the outside plant,")
+    print("against the same protocol on ptirl's own arm:")
+    print(f"  plant time before t = 0: {p['data_time']:.1f} s ({p['data_time_inside']:.1f} s)")
+    print(f"  initial weights of the run: largest difference {p['weights']:.1e},", end=" ")
+    print(f"max |W| = {p['scale']:.3g}")
+    print(f"  replay stack: regressors {p['stack']:.1e}, targets {p['targets']:.1e}")
+    print()
     n_steps = 300  # 0.3 s: the critic's fast transient and the first swing of the arm
     ctrl, state0 = build_controller()
     t0 = time.perf_counter()
@@ -213,11 +266,10 @@ def main() -> None:
     print(
         """
 With the critic frozen, the same RK4 step outside agrees to rounding, and RK45 differs by
-the truncation error of ptirl's RK4 at 1 ms (about 1e-12 here). With the critic learning,
-both integrators differ by about 1e-9 in the state: each implicit critic step is solved to
-a relative Newton step of 1e-12, so loops whose states differ by rounding can stop after
-different iterations, and the learning loop carries that on; the integrator no longer
-matters at that level."""
+the truncation error of ptirl's RK4 at 1 ms (about 1e-12 here). With the critic learning the
+differences stay at that level: each implicit critic step is solved to about 1e-11 of its
+minimiser (docs/results.md, "The critic's implicit step"), so the learning loop does not
+amplify them."""
     )
 
 

@@ -247,7 +247,10 @@ def closed_loop(
     At each of ``n_samples`` samples ``j`` with time ``t_j`` the control law gives the input
     ``u_j`` (``law(state, t_j, x_j, inputs[j])``), which is held over ``[t_j, t_j + dt)``
     while the plant takes ``substeps`` :func:`rk4_step` steps of ``dt / substeps`` (stage
-    times ``t_j + i·dt/substeps + …``) under ``attack`` and ``disturbance``.
+    times ``t_j + i·dt/substeps + …``) under ``attack`` and ``disturbance``. A sampled plant
+    (:attr:`ControlAffinePlant.sampled`, e.g. :class:`ptirl.plants.host.MeasuredPlant`) is
+    measured instead: ``x_{j+1} = plant.sample(x_j, u_j + a(t_j), d(t_j), dt)``, the signals
+    held over the sample and ``substeps`` left to the plant.
 
     Clocks (both named options, as each caller has always counted time):
 
@@ -271,6 +274,10 @@ def closed_loop(
     h = dt if substeps == 1 else dt / substeps
 
     def advance(t: jnp.ndarray, x: jnp.ndarray, u: jnp.ndarray) -> jnp.ndarray:
+        if plant.sampled:  # measured, not integrated: the signals held over the sample
+            v = u if attack is None else u + attack(t)
+            d = jnp.zeros(plant.n_disturbance) if disturbance is None else disturbance(t)
+            return plant.sample(x, v, d, dt)
         if substeps == 1:
             return rk4_step(plant, t, x, u, h, attack=attack, disturbance=disturbance)
 

@@ -329,9 +329,11 @@ def initial_weights(sc: Scenario, plant: ControlAffinePlant, basis: Basis) -> np
     return w0
 
 
-def build_scenario(sc: Scenario) -> Built:
+def build_scenario(sc: Scenario, *, plant: ControlAffinePlant | None = None) -> Built:
     """Build every object of ``sc`` (no data, no simulation) or raise one
-    :class:`ScenarioError` listing every problem found."""
+    :class:`ScenarioError` listing every problem found. ``plant``: a plant object to use
+    instead of ``sc.plant`` (e.g. a :class:`ptirl.plants.host.MeasuredPlant` wrapping an
+    outside simulator), checked like a built one."""
     problems: list[str] = []
 
     def attempt(fn: Callable[[], Any]) -> Any:
@@ -343,7 +345,8 @@ def build_scenario(sc: Scenario) -> Built:
             problems.append(one_line(str(exc)))
         return None
 
-    plant = attempt(lambda: construct_plant(sc))
+    if plant is None:
+        plant = attempt(lambda: construct_plant(sc))
     if plant is None:
         # Without the plant's dimensions only the plant problem is certain.
         raise ScenarioError("; ".join(problems))

@@ -215,6 +215,7 @@ def prepare_scenario(
     *,
     progress: Callable[[str], None] | None = None,
     warm_start: WarmStart | None = None,
+    plant: ControlAffinePlant | None = None,
 ) -> PreparedScenario:
     """Everything before the online run: objects, gains and the data protocol (a fold over
     :func:`ptirl.experiments.stages.stages_for`).
@@ -225,10 +226,14 @@ def prepare_scenario(
     ``warm_start``: the :attr:`PreparedScenario.reusable_warm_start` of another
     preparation, used instead of computing it again; the result is the same as without it
     (its key must equal :func:`warm_start_key` of ``sc``, else :class:`ScenarioError`).
+    ``plant``: a plant object instead of ``sc.plant`` (:func:`build_scenario`), e.g. an outside
+    simulator as a :class:`ptirl.plants.host.MeasuredPlant`; every experiment of the protocol
+    then runs on it. (A reused ``warm_start`` is keyed on ``sc`` only: pass one prepared on
+    the same plant.)
     """
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    built = build_scenario(sc)
+    built = build_scenario(sc, plant=plant)
     if warm_start is not None:
         _check_reuse(sc, warm_start)
     ctx = stages.start(sc, built, progress=progress)
@@ -468,8 +473,14 @@ def interrupted_run(
     )
 
 
-def run_scenario(sc: Scenario, *, progress: Callable[[str], None] | None = None) -> RunResult:
-    """Run one scenario end to end (:func:`prepare_scenario` then :func:`run_prepared`).
+def run_scenario(
+    sc: Scenario,
+    *,
+    progress: Callable[[str], None] | None = None,
+    plant: ControlAffinePlant | None = None,
+) -> RunResult:
+    """Run one scenario end to end (:func:`prepare_scenario` then :func:`run_prepared`), on
+    ``plant`` instead of ``sc.plant`` when given.
 
     Raises :class:`ScenarioError` before any data collection for inputs that cannot run, and
     :class:`RunInterrupted` on Ctrl-C (its ``partial`` holds what was computed). A run that
@@ -477,7 +488,7 @@ def run_scenario(sc: Scenario, *, progress: Callable[[str], None] | None = None)
     stack stayed uninformative) returns ``status = "failed"`` with the reason.
     """
     try:
-        prep = prepare_scenario(sc, progress=progress)
+        prep = prepare_scenario(sc, progress=progress, plant=plant)
     except RunFailed as exc:
         return exc.partial
     return run_prepared(prep, progress=progress)

@@ -7,6 +7,7 @@ functions and never imports this package.
 from __future__ import annotations
 
 import abc
+import functools
 import inspect
 from collections.abc import Callable
 from typing import Any, ClassVar, cast
@@ -44,6 +45,17 @@ class ControlAffinePlant(abc.ABC):
     #: instead of the three maps (a plant whose every evaluation is a call to an outside
     #: simulator, such as :class:`ptirl.plants.mjcf.MujocoPlant`).
     fused_dynamics: ClassVar[bool] = False
+
+    @property
+    def sampled(self) -> bool:
+        """``True``: the closed loop measures the plant one sample at a time by :meth:`sample`
+        instead of integrating ``ẋ`` (:class:`ptirl.plants.host.MeasuredPlant`)."""
+        return False
+
+    def sample(self, x: jax.Array, v: jax.Array, d: jax.Array, dt: float) -> jax.Array:
+        """The state after one sample of length ``dt`` from ``x``, the input ``v = u + a`` and
+        the disturbance ``d`` held; only for a plant with :attr:`sampled`."""
+        raise NotImplementedError(f"{type(self).__name__} is integrated, not sampled")
 
     @abc.abstractmethod
     def drift(self, x: jax.Array) -> jax.Array:
@@ -94,7 +106,9 @@ def validate_plant(plant: Any, x: ArrayLike | None = None) -> None:
     Each map is traced with ``jax.eval_shape`` and evaluated under ``jax.jit``. Raises
     ``ValueError`` naming the method, the returned shape and the expected shape, or the
     non-finite entries, or the tracing error. ``x`` defaults to the origin, where the drift
-    must also vanish (``f(0) = 0``, Assumption ``ass:plant_regularity``).
+    must also vanish (``f(0) = 0``, Assumption ``ass:plant_regularity``). A sampled plant
+    (:attr:`ControlAffinePlant.sampled`) has its :meth:`~ControlAffinePlant.sample` checked
+    instead of a drift, and must stay at the origin for one sample without input.
     """
     name = type(plant).__name__
     for method in _MAPS:
@@ -106,9 +120,16 @@ def validate_plant(plant: Any, x: ArrayLike | None = None) -> None:
     x_ = jnp.zeros(n) if x is None else jnp.asarray(x, dtype=jnp.float64)
     if x_.shape != (n,):
         raise ValueError(f"validate_plant got x of shape {x_.shape}; expected ({n},)")
-    expected = {"drift": (n,), "input_map": (n, m), "disturbance_map": (n, s)}
+    sampled = bool(getattr(plant, "sampled", False))
+    host_check = getattr(plant, "host_check", None)
+    if callable(host_check):  # a plant evaluated on the host: its own methods, plain errors
+        host_check(np.asarray(x_, dtype=np.float64), _CHECK_DT)
+    expected: dict[str, tuple[int, ...]] = {"input_map": (n, m), "disturbance_map": (n, s)}
+    expected = {"sample": (n,), **expected} if sampled else {"drift": (n,), **expected}
     for method, shape in expected.items():
         fn: Callable[[jax.Array], Any] = getattr(plant, method)
+        if method == "sample":
+            fn = functools.partial(_quiet_sample, plant)
         try:
             abstract = jax.eval_shape(fn, x_)
             value = jax.jit(fn)(x_)
@@ -124,10 +145,27 @@ def validate_plant(plant: Any, x: ArrayLike | None = None) -> None:
         arr = np.asarray(value, dtype=np.float64)
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{name}.{method}(x) has non-finite entries at x = {np.asarray(x_)}")
-    if at_origin:
+    if at_origin and sampled:
+        x1 = np.asarray(jax.jit(functools.partial(_quiet_sample, plant))(x_))
+        if np.max(np.abs(x1)) > 1e-12:
+            raise ValueError(
+                f"{name}.sample(0, 0, 0, dt = {_CHECK_DT:g}) = {x1.tolist()}; allowed: 0 "
+                "(the origin must be an equilibrium)"
+            )
+    elif at_origin:
         f0 = np.asarray(plant.drift(x_))
         if np.max(np.abs(f0)) > 1e-12:
             raise ValueError(f"{name}.drift(0) = {f0.tolist()}; allowed: f(0) = 0")
+
+
+#: The sample length at which :func:`validate_plant` checks a sampled plant [s].
+_CHECK_DT = 1e-3
+
+
+def _quiet_sample(plant: Any, x: jax.Array) -> jax.Array:
+    """One sample of a sampled plant from ``x`` with no input or disturbance."""
+    zeros = (jnp.zeros(plant.n_input), jnp.zeros(plant.n_disturbance))
+    return cast(jax.Array, plant.sample(x, *zeros, _CHECK_DT))
 
 
 def load_plant(path: str, **params: Any) -> ControlAffinePlant:

@@ -5,7 +5,9 @@ the actuators' controls (one per degree of freedom), and every evaluation of the
 one ``mujoco.mj_forward`` on the host, called from compiled code by ``jax.pure_callback``:
 MuJoCo's mass matrix, bias and passive forces, actuator transmission and gains. ptirl's RK4
 (:func:`ptirl.simulate.rk4_step`) integrates those rates; with the inputs held over a step it
-is MuJoCo's own RK4 integrator (tested against ``mujoco.mj_step``). The drift stays inside
+is MuJoCo's own RK4 integrator (tested against ``mujoco.mj_step``). With ``integrator =
+"mujoco"`` the plant is measured instead (:class:`ptirl.plants.host.MeasuredPlant`'s
+protocol): each sample is ``mj_step`` with the model's own integrator. The drift stays inside
 MuJoCo: the learner receives only ``g`` and ``k``, as numbers from MuJoCo's factorised mass
 matrix.
 
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import threading
 from importlib import resources
 from pathlib import Path
@@ -28,6 +31,7 @@ from numpy.typing import ArrayLike
 
 import ptirl._jax  # noqa: F401
 from ptirl.plants.base import ControlAffinePlant
+from ptirl.plants.host import host_call
 
 # isort: split
 import jax
@@ -133,6 +137,12 @@ class MujocoPlant(ControlAffinePlant):
         Name of a keyframe whose ``qpos`` is ``q_eq``.
     disturbance : "actuators" or "joints"
         How ``d`` enters (above).
+    integrator : "rk4" or "mujoco"
+        ``"rk4"``: ptirl's RK4 integrates MuJoCo's rates (one ``mj_forward`` per stage, the
+        signals at the stage times, as for ptirl's own plants). ``"mujoco"``: the plant is
+        :attr:`sampled`, each sample measured by MuJoCo's own integrator (``mj_step`` with the
+        model's ``integrator`` option, ``⌈dt / timestep⌉`` steps per sample), the signals
+        held over the sample.
 
     Examples
     --------
@@ -151,9 +161,17 @@ class MujocoPlant(ControlAffinePlant):
     equilibrium: tuple[float, ...] | None = None
     keyframe: str | None = None
     disturbance: Literal["actuators", "joints"] = "actuators"
+    integrator: Literal["rk4", "mujoco"] = "rk4"
     n_state: int = dataclasses.field(default=0, init=False, repr=False)
     n_input: int = dataclasses.field(default=0, init=False, repr=False)
     n_disturbance: int = dataclasses.field(default=0, init=False, repr=False)
+    path: str = dataclasses.field(init=False, repr=False)
+    _model: Any = dataclasses.field(init=False, repr=False)
+    _mjdata: Any = dataclasses.field(init=False, repr=False)
+    _lock: Any = dataclasses.field(init=False, repr=False)
+    _q_eq: np.ndarray = dataclasses.field(init=False, repr=False)
+    _gain: np.ndarray = dataclasses.field(init=False, repr=False)
+    _timestep: float = dataclasses.field(init=False, repr=False)
     #: :func:`ptirl.simulate.plant_rhs` calls :meth:`dynamics` (one ``mj_forward``) per stage.
     fused_dynamics: ClassVar[bool] = True
 
@@ -162,6 +180,8 @@ class MujocoPlant(ControlAffinePlant):
             raise ValueError(
                 f"disturbance = {self.disturbance!r}; allowed: 'actuators' or 'joints'"
             )
+        if self.integrator not in ("rk4", "mujoco"):
+            raise ValueError(f"integrator = {self.integrator!r}; allowed: 'rk4' or 'mujoco'")
         path = _resolve(self.file)
         model = _load(path)
         _check_model(model, path.name)
@@ -180,6 +200,7 @@ class MujocoPlant(ControlAffinePlant):
         object.__setattr__(self, "_mjdata", mujoco.MjData(model))
         object.__setattr__(self, "_lock", threading.Lock())
         object.__setattr__(self, "path", str(path))
+        object.__setattr__(self, "_timestep", float(model.opt.timestep))
         gain = np.asarray(model.actuator_gainprm[:, 0], dtype=np.float64)
         object.__setattr__(self, "_gain", gain)
         G = np.asarray(self.host_input_map(np.zeros(2 * nv)))
@@ -210,42 +231,87 @@ class MujocoPlant(ControlAffinePlant):
     @property
     def model(self) -> Any:
         """The ``mujoco.MjModel`` (constraints and control clamping switched off)."""
-        return self._model  # type: ignore[attr-defined]
+        return self._model
 
     @property
     def q_eq(self) -> np.ndarray:
         """The joint positions at the origin ``x = 0``."""
-        return np.array(self._q_eq)  # type: ignore[attr-defined]
+        return np.array(self._q_eq)
 
     def _at(self, x: np.ndarray, ctrl: np.ndarray, force: np.ndarray | None) -> Any:
         nv = self.model.nv
-        data = self._mjdata  # type: ignore[attr-defined]
-        data.qpos[:] = self._q_eq + x[:nv]  # type: ignore[attr-defined]
+        data = self._mjdata
+        data.qpos[:] = self._q_eq + x[:nv]
         data.qvel[:] = x[nv:]
         data.ctrl[:] = ctrl
         data.qfrc_applied[:] = 0.0 if force is None else force
         _mujoco().mj_forward(self.model, data)
         return data
 
+    def _rows(
+        self, x: ArrayLike, v: ArrayLike, d: ArrayLike
+    ) -> tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]:
+        """``(batch, X, V, D)``: the arguments broadcast over their leading axes, as rows."""
+        arrays = [np.asarray(a, dtype=np.float64) for a in (x, v, d)]
+        batch = np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
+        dims = (self.n_state, self.n_input, self.n_disturbance)
+        X, V, D = (
+            np.broadcast_to(a, (*batch, k)).reshape(-1, k)
+            for a, k in zip(arrays, dims, strict=True)
+        )
+        return batch, X, V, D
+
+    @property
+    def sampled(self) -> bool:
+        """``integrator = "mujoco"``: each sample is measured by ``mj_step``."""
+        return self.integrator == "mujoco"
+
+    def host_sample(self, x: ArrayLike, v: ArrayLike, d: ArrayLike, dt: float) -> np.ndarray:
+        """The state after one sample by MuJoCo's own integrator (the model's ``integrator``
+        option): ``⌈dt / timestep⌉`` calls of ``mj_step`` of ``dt / ⌈dt / timestep⌉`` each,
+        ``v`` and ``d`` held; over leading batch axes as :meth:`host_dynamics`."""
+        mujoco = _mujoco()
+        model, nv = self.model, self.model.nv
+        batch, X, V, D = self._rows(x, v, d)
+        out = np.empty_like(X)
+        joints = self.disturbance == "joints"
+        steps = max(1, math.ceil(dt / self._timestep - 1e-9))
+        with self._lock:
+            model.opt.timestep = dt / steps
+            data = self._mjdata
+            for i in range(X.shape[0]):
+                data.qpos[:] = self._q_eq + X[i, :nv]
+                data.qvel[:] = X[i, nv:]
+                data.ctrl[:] = V[i] if joints else V[i] + D[i]
+                data.qfrc_applied[:] = D[i] if joints else 0.0
+                data.time = 0.0
+                for _ in range(steps):
+                    mujoco.mj_step(model, data)
+                out[i, :nv] = data.qpos - self._q_eq
+                out[i, nv:] = data.qvel
+        return out.reshape(*batch, self.n_state)
+
+    def sample(self, x: jax.Array, v: jax.Array, d: jax.Array, dt: float) -> jax.Array:
+        """One sample by ``mj_step`` from traced code (``integrator = "mujoco"``)."""
+        if not self.sampled:
+            raise NotImplementedError('MujocoPlant.sample needs integrator = "mujoco"')
+        args = (jnp.asarray(a, dtype=jnp.float64) for a in (x, v, d))
+        return host_call(lambda x, v, d: self.host_sample(x, v, d, dt), (self.n_state,), *args)
+
     def host_dynamics(self, x: ArrayLike, v: ArrayLike, d: ArrayLike) -> np.ndarray:
         """``f(x) + g(x) v + k(x) d`` by ``mj_forward`` on the host, over leading batch axes:
         ``x`` (..., n), ``v`` (..., m), ``d`` (..., s) broadcast together."""
-        x_, v_, d_ = (np.asarray(a, dtype=np.float64) for a in (x, v, d))
-        batch = np.broadcast_shapes(x_.shape[:-1], v_.shape[:-1], d_.shape[:-1])
-        n, m, s = self.n_state, self.n_input, self.n_disturbance
-        X = np.broadcast_to(x_, (*batch, n)).reshape(-1, n)
-        V = np.broadcast_to(v_, (*batch, m)).reshape(-1, m)
-        D = np.broadcast_to(d_, (*batch, s)).reshape(-1, s)
+        batch, X, V, D = self._rows(x, v, d)
         out = np.empty_like(X)
         nv = self.model.nv
         joints = self.disturbance == "joints"
-        with self._lock:  # type: ignore[attr-defined]
+        with self._lock:
             for i in range(X.shape[0]):
                 ctrl = V[i] if joints else V[i] + D[i]
                 data = self._at(X[i], ctrl, D[i] if joints else None)
                 out[i, :nv] = X[i, nv:]
                 out[i, nv:] = data.qacc
-        return out.reshape(*batch, n)
+        return out.reshape(*batch, self.n_state)
 
     def _host_maps(self, x: ArrayLike, which: str) -> np.ndarray:
         mujoco = _mujoco()
@@ -258,7 +324,7 @@ class MujocoPlant(ControlAffinePlant):
         moment = np.zeros((nu, nv))
         solved = np.zeros((cols, nv))
         actuated = which == "input" or self.disturbance == "actuators"
-        with self._lock:  # type: ignore[attr-defined]
+        with self._lock:
             for i in range(X.shape[0]):
                 data = self._at(X[i], np.zeros(nu), None)
                 if actuated:
@@ -269,7 +335,7 @@ class MujocoPlant(ControlAffinePlant):
                         data.moment_rowadr,
                         data.moment_colind,
                     )
-                    rhs = self._gain[:, None] * moment  # type: ignore[attr-defined]
+                    rhs = self._gain[:, None] * moment
                 else:
                     rhs = np.eye(nv)
                 mujoco.mj_solveM(self.model, data, solved, np.ascontiguousarray(rhs))
@@ -284,34 +350,29 @@ class MujocoPlant(ControlAffinePlant):
         """``k(x)`` (..., n, s) by MuJoCo on the host."""
         return self._host_maps(x, "disturbance")
 
-    def _callback(self, fn: Any, shape: tuple[int, ...], *args: jax.Array) -> jax.Array:
-        batch = jnp.broadcast_shapes(*(a.shape[:-1] for a in args))
-        out = jax.ShapeDtypeStruct((*batch, *shape), jnp.float64)
-        return jax.pure_callback(fn, out, *args, vmap_method="broadcast_all")
-
     def dynamics(self, x: ArrayLike, u: ArrayLike, a: ArrayLike, d: ArrayLike) -> jax.Array:
         """``ẋ`` at one state by one ``mj_forward`` (controls ``u + a``; ``d`` as configured)."""
         x_ = jnp.asarray(x, dtype=jnp.float64)
         v = jnp.asarray(u, dtype=jnp.float64) + jnp.asarray(a, dtype=jnp.float64)
         d_ = jnp.asarray(d, dtype=jnp.float64)
-        return self._callback(self.host_dynamics, (self.n_state,), x_, v, d_)
+        return host_call(self.host_dynamics, (self.n_state,), x_, v, d_)
 
     def drift(self, x: jax.Array) -> jax.Array:
         """``f(x)``: MuJoCo's ``(q̇, qacc)`` at zero controls and forces."""
         x_ = jnp.asarray(x, dtype=jnp.float64)
         zeros = (jnp.zeros(self.n_input), jnp.zeros(self.n_disturbance))
-        return self._callback(self.host_dynamics, (self.n_state,), x_, *zeros)
+        return host_call(self.host_dynamics, (self.n_state,), x_, *zeros)
 
     def input_map(self, x: jax.Array) -> jax.Array:
         """``g(x) = [0; M(q)⁻¹ Bᵀ]`` from MuJoCo."""
         x_ = jnp.asarray(x, dtype=jnp.float64)
-        return self._callback(self.host_input_map, (self.n_state, self.n_input), x_)
+        return host_call(self.host_input_map, (self.n_state, self.n_input), x_)
 
     def disturbance_map(self, x: jax.Array) -> jax.Array:
         """``k(x)``: ``g(x)`` or ``[0; M(q)⁻¹]`` (``disturbance``)."""
         x_ = jnp.asarray(x, dtype=jnp.float64)
         shape = (self.n_state, self.n_disturbance)
-        return self._callback(self.host_disturbance_map, shape, x_)
+        return host_call(self.host_disturbance_map, shape, x_)
 
     def linearization(self, x0: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(A, B) = (∂f/∂x(x0), g(x0))``, ``A`` by central differences of MuJoCo's rates
