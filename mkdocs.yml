@@ -29,7 +29,7 @@ nav:
       - Reproduce the paper: tutorials/paper.md
       - Bring your own plant: tutorials/own_plant.md
       - A sweep and the minimum feasible deadline: tutorials/sweep.md
-      - The controller outside ptirl: tutorials/outside_simulator.md
+      - Your own simulator as the plant: tutorials/outside_simulator.md
       - A Gymnasium environment: tutorials/gymnasium_env.md
       - A MuJoCo model as the plant: tutorials/mujoco_model.md
   - Architecture: architecture.md

@@ -102,6 +102,22 @@ def test_the_mujoco_integrator_measures_each_sample_by_mj_step(arm: MujocoPlant,
     np.testing.assert_allclose(got, jax.vmap(ptirl_rk4)(X, V + D), rtol=0, atol=1e-12)
 
 
+def test_a_diverged_sample_stays_non_finite(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """mj_step resets a state it finds non-finite or huge; the measured plant returns NaN
+    instead, so that ptirl's checks see the divergence (and MuJoCo writes no log file)."""
+    monkeypatch.chdir(tmp_path)
+    measured = MujocoPlant(integrator="mujoco")
+    zeros = np.zeros(2)
+    for x, v in (([np.nan, 0, 0, 0], zeros), ([0, 0, 1e12, 0], zeros), ([0] * 4, [1e300, 0])):
+        out = measured.host_sample(np.array(x, dtype=float), np.array(v), zeros, 0.001)
+        assert np.all(np.isnan(out)), (x, v, out)
+    ok = measured.host_sample(np.array([0.1, 0.2, 0.3, 0.4]), zeros, zeros, 0.001)
+    assert np.all(np.isfinite(ok))
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
 def test_an_equilibrium_and_joint_disturbances(tmp_path: Path) -> None:
     """A mass-spring-damper on a slide joint with its rest position as ``q_eq``: f(0) = 0,
     A = [[0, 1], [−k/m, −c/m]], g = [0; gear/m], k = [0; 1/m] (``disturbance = "joints"``)."""

@@ -39,6 +39,7 @@ from ptirl import (
     PaperDisturbance,
     TwoLinkManipulator,
     prepare_scenario,
+    run_prepared,
 )
 from ptirl.plants.host import MeasuredPlant
 from ptirl.simulate import simulate
@@ -128,14 +129,16 @@ def build_controller(deadline: float = 2.2) -> tuple[IRLController, ControllerSt
     return prep.controller, prep.controller.init(prep.weights, prep.stack)
 
 
-def protocol_differences(deadline: float = 2.2) -> dict[str, float]:
+def protocol_differences(deadline: float = 2.2, *, run: bool = False) -> dict[str, float]:
     """The protocol on the outside plant against ``ptirl run``'s on ptirl's own arm: largest
     differences in the initial weights of the run and in the replay stack, and the plant
-    time each spent."""
+    time each spent; with ``run``, also the 12 s runs of both (the outside plant holds the
+    paper's attack and disturbance over each sample, ptirl's RK4 evaluates them at its
+    stages): the weights at the end, and the largest differences along the way."""
     sc = BUILTIN[f"paper-tp{deadline:g}"]
     outside = prepare_scenario(sc, plant=OutsideArm())
     inside = prepare_scenario(sc)
-    return {
+    out = {
         "weights": float(np.max(np.abs(outside.weights - inside.weights))),
         "stack": float(np.max(np.abs(np.asarray(outside.stack.omega) - inside.stack.omega))),
         "targets": float(np.max(np.abs(np.asarray(outside.stack.target) - inside.stack.target))),
@@ -143,6 +146,12 @@ def protocol_differences(deadline: float = 2.2) -> dict[str, float]:
         "data_time": outside.data_time,
         "data_time_inside": inside.data_time,
     }
+    if run:
+        mine, ref = run_prepared(outside).trajectory, run_prepared(inside).trajectory
+        out["final_weights"] = float(np.max(np.abs(mine.weights[-1] - ref.weights[-1])))
+        out["run_weights"] = float(np.max(np.abs(mine.weights - ref.weights)))
+        out["run_state"] = float(np.max(np.abs(mine.x - ref.x)))
+    return out
 
 
 # --------------------------------------------------------------------------- the loop
@@ -220,13 +229,16 @@ def differences(mine: dict[str, np.ndarray], traj) -> dict[str, float]:
 
 
 def main() -> None:
-    p = protocol_differences()
+    p = protocol_differences(run=True)
     print("the paper's protocol (`ptirl run paper-tp2.2`'s) measured on the outside plant,")
     print("against the same protocol on ptirl's own arm:")
     print(f"  plant time before t = 0: {p['data_time']:.1f} s ({p['data_time_inside']:.1f} s)")
     print(f"  initial weights of the run: largest difference {p['weights']:.1e},", end=" ")
     print(f"max |W| = {p['scale']:.3g}")
     print(f"  replay stack: regressors {p['stack']:.1e}, targets {p['targets']:.1e}")
+    print("  the 12 s run under the paper's signals (held over each sample outside):")
+    print(f"    weights at 12 s: largest difference {p['final_weights']:.1e}")
+    print(f"    along the run: weights {p['run_weights']:.1e}, state {p['run_state']:.1e}")
     print()
     n_steps = 300  # 0.3 s: the critic's fast transient and the first swing of the arm
     ctrl, state0 = build_controller()

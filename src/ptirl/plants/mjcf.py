@@ -44,6 +44,9 @@ SHIPPED_ARM = "two_link_arm.xml"
 
 _INSTALL = 'MuJoCo is not installed; pip install "ptirl[mujoco]"'
 
+#: MuJoCo's ``mjMAXVAL``: ``mj_step`` treats a state or control beyond it as diverged.
+_HUGE = 1e10
+
 
 def _mujoco() -> Any:
     try:
@@ -276,19 +279,30 @@ class MujocoPlant(ControlAffinePlant):
         out = np.empty_like(X)
         joints = self.disturbance == "joints"
         steps = max(1, math.ceil(dt / self._timestep - 1e-9))
+        bad = [int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL)]
+        bad += [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADCTRL)]
         with self._lock:
             model.opt.timestep = dt / steps
             data = self._mjdata
             for i in range(X.shape[0]):
+                rows = (X[i], V[i], D[i])
+                # mj_step resets a state it finds non-finite or beyond 1e10 (and says so in
+                # MUJOCO_LOG.TXT): a diverged sample must stay non-finite for ptirl to see it
+                if not all(np.all(np.abs(r) < _HUGE) for r in rows):
+                    out[i] = np.nan
+                    continue
                 data.qpos[:] = self._q_eq + X[i, :nv]
                 data.qvel[:] = X[i, nv:]
                 data.ctrl[:] = V[i] if joints else V[i] + D[i]
                 data.qfrc_applied[:] = D[i] if joints else 0.0
                 data.time = 0.0
+                for w in bad:
+                    data.warning[w].number = 0
                 for _ in range(steps):
                     mujoco.mj_step(model, data)
-                out[i, :nv] = data.qpos - self._q_eq
-                out[i, nv:] = data.qvel
+                reset = any(data.warning[w].number for w in bad)
+                out[i, :nv] = np.nan if reset else data.qpos - self._q_eq
+                out[i, nv:] = np.nan if reset else data.qvel
         return out.reshape(*batch, self.n_state)
 
     def sample(self, x: jax.Array, v: jax.Array, d: jax.Array, dt: float) -> jax.Array:
