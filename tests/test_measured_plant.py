@@ -160,3 +160,24 @@ def test_bad_callables_are_refused_with_one_line_and_nothing_written(
     assert message in err
     assert len(err.splitlines()) == 1, err
     assert not (tmp_path / "out").exists()
+
+
+def test_a_plant_with_only_the_interface_runs_in_the_loop() -> None:
+    """``load_plant`` accepts a class with the interface that does not subclass
+    ControlAffinePlant: the loop must not need the base class's new attributes."""
+
+    class Duck:
+        n_state = n_input = n_disturbance = 1
+
+        def drift(self, x: jax.Array) -> jax.Array:
+            return -x
+
+        def input_map(self, x: jax.Array) -> jax.Array:
+            return jnp.ones((1, 1))
+
+        def disturbance_map(self, x: jax.Array) -> jax.Array:
+            return jnp.ones((1, 1))
+
+    res = closed_loop(Duck(), policy_law(lambda x: 0.0 * x), jnp.array([1.0]), dt=DT, n_samples=3)
+    h = DT  # ẋ = −x: one RK4 step multiplies by its degree-4 Taylor polynomial of e^{−h}
+    np.testing.assert_allclose(res.x, [(1 - h + h**2 / 2 - h**3 / 6 + h**4 / 24) ** 3], rtol=1e-14)

@@ -159,6 +159,13 @@ BAD_MODELS = {
         "activation states",
     ),
     "not XML": ("<mujoco><worldbody>", "does not load"),
+    "force limits": (
+        "<mujoco><worldbody><body><joint name='a' type='hinge'/><geom size='0.1'/></body>"
+        "</worldbody><actuator><motor joint='a' gear='3' forcerange='-1 1'/></actuator>"
+        "</mujoco>",
+        "limits actuator forces",
+    ),
+    "not an equilibrium": (SPRING.format(extra=""), "allowed: f(0) = 0"),
 }
 
 
@@ -198,12 +205,39 @@ def test_a_relative_file_is_read_next_to_the_scenario(tmp_path: Path) -> None:
     assert load_scenario(scenario).plant.params["file"] == str(Path(model).resolve())
 
 
-def test_an_edited_model_is_a_new_warm_start(tmp_path: Path) -> None:
+def test_an_edited_model_is_a_new_warm_start_and_a_moved_one_is_not(tmp_path: Path) -> None:
+    def key(path: str) -> str:
+        params = {"file": path, "equilibrium": [0.3]}
+        return warm_start_key(
+            updated(BUILTIN["paper-tp2.2"], {"plant": {"model": "mujoco", "params": params}})
+        )
+
     path = _file(tmp_path, SPRING.format(extra=""))
-    sc = updated(BUILTIN["paper-tp2.2"], {"plant": {"model": "mujoco", "params": {"file": path}}})
-    before = warm_start_key(sc)
+    before = key(path)
+    assert key(_file(tmp_path, SPRING.format(extra=""), "moved.xml")) == before
     Path(path).write_text(SPRING.format(extra="").replace('mass="2"', 'mass="3"'))
-    assert warm_start_key(sc) != before
+    assert key(path) != before
+
+
+def test_a_sweep_file_reads_its_model_next_to_it(tmp_path: Path) -> None:
+    from ptirl import load_sweep
+
+    _file(tmp_path, SPRING.format(extra=""), "spring.xml")
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(
+        '[plant]\nmodel = "mujoco"\nparams = {file = "spring.xml"}\n[sweep]\nn_runs = 2\n'
+    )
+    scenario = load_sweep(str(sweep)).scenario
+    assert scenario.plant.params["file"] == str((tmp_path / "spring.xml").resolve())
+
+
+def test_the_model_based_search_is_refused_on_mujoco() -> None:
+    from ptirl.experiments.build import ScenarioError, build_scenario
+    from ptirl.studies.paper import scenario_for
+
+    sc = updated(scenario_for(2.2, "model-based"), {"plant": {"model": "mujoco"}})
+    with pytest.raises(ScenarioError, match=r"model-based.*finite-difference"):
+        build_scenario(sc)
 
 
 def test_the_example_is_the_paper_scenario_on_the_shipped_arm() -> None:

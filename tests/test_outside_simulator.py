@@ -12,8 +12,9 @@ differences over 0.3 s:
 * critic frozen, RK45 outside: ptirl's RK4 truncation error at 1 ms (measured 2e-12 in x,
   the same with DOP853 at rtol 1e-12, so it is RK4's error and not RK45's) -- asserted 2e-11;
 * critic learning, either integrator: measured 2.5e-12 in x, 4e-11 in u, 7e-13 relative in
-  W (asserted 1e-7, 2e-5 and 1e-8, the bounds from before the critic's exact implicit step,
-  when the Newton stopping rule carried 1e-9 differences on).
+  W -- asserted 1e-10, 2e-9 and 1e-10 (the critic's implicit step is exact to about 1e-11;
+  before it was, its stopping rule carried 1e-9 differences on, and the bounds were 1e-7,
+  2e-5 and 1e-8).
 """
 
 from __future__ import annotations
@@ -80,6 +81,6 @@ def test_learning_controller_paths_agree(controller) -> None:
     assert np.max(np.abs(ref.weights[-1] - ref.weights[0])) > 0.1  # the critic did learn
     assert np.all(np.abs(mine["u"]) < 8.0)
     d = tutorial.differences(mine, ref)
-    assert d["state"] < 1e-7, d
-    assert d["input"] < 2e-5, d
-    assert d["weights"] < 1e-8, d
+    assert d["state"] < 1e-10, d
+    assert d["input"] < 2e-9, d
+    assert d["weights"] < 1e-10, d

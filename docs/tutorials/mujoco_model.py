@@ -47,8 +47,9 @@ payload = """
       </body>
     </body>
   </worldbody>"""
-text = Path(arm.path).read_text(encoding="utf-8")
-text = text.replace("\n      </body>\n    </body>\n  </worldbody>", payload, 1)
+shipped = Path(arm.path).read_text(encoding="utf-8")
+text = shipped.replace("\n      </body>\n    </body>\n  </worldbody>", payload, 1)
+assert text != shipped, "the shipped file's layout changed: place the payload body by hand"
 folder = Path(tempfile.mkdtemp(prefix="ptirl-mujoco-"))
 (folder / "arm_payload.xml").write_text(text, encoding="utf-8")
 
@@ -78,6 +79,7 @@ plant = prep.plant
 dt = scenario.simulation.dt
 model = mujoco.MjModel.from_xml_path(plant.path)
 model.opt.timestep, model.opt.integrator = dt, mujoco.mjtIntegrator.mjINT_RK4
+model.opt.disableflags = plant.model.opt.disableflags  # the plant's: no constraints, clamps
 data = mujoco.MjData(model)
 x0 = np.asarray(scenario.simulation.x0)
 data.qpos[:], data.qvel[:] = plant.q_eq + x0[:2], x0[2:]

@@ -98,7 +98,7 @@ def plant_rhs(
     by one ``plant.dynamics(x, u + a(t), 0, d(t))`` call (zeros for absent signals).
     """
 
-    if plant.fused_dynamics:
+    if getattr(plant, "fused_dynamics", False):
         no_disturbance = jnp.zeros(plant.n_disturbance)
 
         def joint(tau: Any, z: jnp.ndarray) -> jnp.ndarray:
@@ -274,7 +274,9 @@ def closed_loop(
     h = dt if substeps == 1 else dt / substeps
 
     def advance(t: jnp.ndarray, x: jnp.ndarray, u: jnp.ndarray) -> jnp.ndarray:
-        if plant.sampled:  # measured, not integrated: the signals held over the sample
+        if getattr(
+            plant, "sampled", False
+        ):  # measured, not integrated: the signals held over the sample
             v = u if attack is None else u + attack(t)
             d = jnp.zeros(plant.n_disturbance) if disturbance is None else disturbance(t)
             return plant.sample(x, v, d, dt)

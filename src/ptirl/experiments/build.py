@@ -125,6 +125,8 @@ def construct_plant(sc: Scenario) -> ControlAffinePlant:
             if spec.model == "mujoco" and isinstance(params.get("equilibrium"), list):
                 params["equilibrium"] = tuple(params["equilibrium"])
             plant = _PLANTS[spec.model](**params)
+            if spec.model == "mujoco":  # a model file: its origin is checked like a user's
+                validate_plant(plant)
         else:
             plant = load_plant(spec.model, **params)
     except Exception as exc:  # the user's plant (or its parameters) failed: say where
@@ -347,10 +349,19 @@ def build_scenario(sc: Scenario, *, plant: ControlAffinePlant | None = None) -> 
 
     if plant is None:
         plant = attempt(lambda: construct_plant(sc))
+    else:  # a plant object: checked at the origin, like a user's class
+        given = plant
+        attempt(lambda: validate_plant(given))
     if plant is None:
         # Without the plant's dimensions only the plant problem is certain.
         raise ScenarioError("; ".join(problems))
     attempt(lambda: check_x0(sc, plant))
+    if sc.learner.search.kind == "model-based" and not getattr(plant, "differentiable", True):
+        problems.append(
+            f'learner.search.kind = "model-based" differentiates through g and k, which '
+            f"{type(plant).__name__} evaluates on the host (not differentiable by JAX); "
+            'allowed on it: kind = "finite-difference" or "none"'
+        )
     basis = attempt(lambda: build_basis(sc, plant.n_state))
     res = attempt(lambda: design_for(sc.design, n_basis=basis.size)) if basis is not None else None
     shape_problems = game_shape_problems(sc, plant)

@@ -126,7 +126,8 @@ class PlantSpec(BaseModel):
         description="keyword arguments of the plant class (linear: A, B, E as nested lists; "
         "mujoco: file = the MJCF path, relative to the scenario file, unset: the shipped "
         'two-link arm; equilibrium = q_eq or keyframe = its name; disturbance = "actuators" | '
-        '"joints")',
+        '"joints"; integrator = "rk4" (ptirl\'s, on MuJoCo\'s rates) | "mujoco" (mj_step per '
+        "sample, the signals held))",
     )
 
 
@@ -842,11 +843,11 @@ def load_scenario(source: str | Path) -> Scenario:
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ValueError(f"cannot read scenario file {name}: {exc}") from None
     check_not_empty(data, name)
-    _resolve_plant_file(data, path.parent)
+    resolve_plant_file(data, path.parent)
     return validate_scenario(data, source=name)
 
 
-def _resolve_plant_file(data: dict[str, Any], base: Path) -> None:
+def resolve_plant_file(data: dict[str, Any], base: Path) -> None:
     """A MuJoCo plant's relative ``file`` is read from the scenario file's directory."""
     plant = data.get("plant")
     if not isinstance(plant, dict) or plant.get("model") != "mujoco":

@@ -248,12 +248,13 @@ def warm_start_key(sc: Scenario) -> str:
     """A fingerprint of everything the warm start of ``sc`` depends on (JSON text): the
     scenario without the fields of :data:`WARM_START_INDEPENDENT`, with the slope of the
     sliding cones (``basis.sliding_factors``) in it, which reads the bank radius, ``r_x`` and
-    the deadline, and a MuJoCo plant's MJCF file's SHA-256 (an edited model is a new plant)."""
+    the deadline, and a MuJoCo plant's MJCF file's SHA-256 instead of its path (an edited
+    model is a new plant, a moved one is not)."""
     data = sc.model_dump(mode="json")
     if sc.basis.sliding_factors:
         data["basis"]["sliding_slope"] = sliding_slope(sc)
-    if sc.plant.model == "mujoco":
-        data["plant"]["mjcf_sha256"] = mjcf_digest(sc.plant.params.get("file"))
+    if sc.plant.model == "mujoco":  # the model's content, not where the file lies
+        data["plant"]["mjcf_sha256"] = mjcf_digest(data["plant"]["params"].pop("file", None))
     for section, names in WARM_START_INDEPENDENT.items():
         target = data
         for part in section.split(".") if section else ():

@@ -409,6 +409,7 @@ def load_sweep(source: str, overrides: dict[str, Any] | None = None) -> SweepSpe
         check_not_empty,
         format_validation_error,
         load_scenario,
+        resolve_plant_file,
         validate_scenario,
     )
 
@@ -423,6 +424,7 @@ def load_sweep(source: str, overrides: dict[str, Any] | None = None) -> SweepSpe
             raise ValueError(f"cannot read scenario file {source}: {exc}") from None
         table = data.pop("sweep", {})
         check_not_empty(data, source)
+        resolve_plant_file(data, Path(source).parent)
         scenario = validate_scenario(data, source=source)
     search = "min_deadline" in overrides or "min_deadline" in table
     md = {**table.get("min_deadline", {}), **overrides.pop("min_deadline", {})}

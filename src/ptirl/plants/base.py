@@ -45,6 +45,9 @@ class ControlAffinePlant(abc.ABC):
     #: instead of the three maps (a plant whose every evaluation is a call to an outside
     #: simulator, such as :class:`ptirl.plants.mjcf.MujocoPlant`).
     fused_dynamics: ClassVar[bool] = False
+    #: ``False``: the maps are host callbacks, which JAX cannot differentiate (what
+    #: optimises through ``g`` and ``k``, the model-based search, cannot run on the plant).
+    differentiable: ClassVar[bool] = True
 
     @property
     def sampled(self) -> bool:

@@ -5,8 +5,10 @@ be set to a state and stepped) is a :class:`MeasuredPlant`: it is *measured* one
 time, ``x(t + dt) = measure(x(t), v, d, dt)`` with ``v = u + a`` and ``d`` held over the
 sample, and it gives the known maps ``g(x)``, ``k(x)`` as numbers. ptirl's closed loop
 (:func:`ptirl.simulate.closed_loop`) calls it instead of its RK4 step, so the data bank, the
-warm start's policy iteration, stack selection, the policy searches and the run all work on it
-unchanged; the learner still sees no drift, and the plant has none to give.
+warm start's policy iteration, stack selection, the finite-difference policy search and the
+run all work on it unchanged; the learner still sees no drift, and the plant has none to give.
+(The model-based search differentiates through ``g`` and ``k``, which JAX cannot do through a
+host callback: it is refused on such a plant.)
 
 The calls go through :func:`host_call` (``jax.pure_callback``); under ``vmap`` (a bank of
 windows) the plant receives the whole batch at once.
@@ -15,6 +17,7 @@ windows) the plant receives the whole batch at once.
 from __future__ import annotations
 
 import abc
+import threading
 from collections.abc import Callable
 from typing import Any, ClassVar
 
@@ -40,18 +43,21 @@ def host_call(fn: Callable[..., Any], shape: tuple[int, ...], *args: jax.Array) 
     return jax.pure_callback(fn, out, *args, vmap_method="broadcast_all")
 
 
-def rows(fn: Callable[..., Any], dims: tuple[int, ...], *args: ArrayLike) -> np.ndarray:
-    """Apply ``fn`` (one row of each argument -> one array) to every row of arguments of
-    trailing sizes ``dims``, broadcast over their leading axes; the results are stacked."""
+def rows(
+    fn: Callable[..., Any], dims: tuple[int, ...], shape: tuple[int, ...], *args: ArrayLike
+) -> np.ndarray:
+    """Apply ``fn`` (one row of each argument -> an array of ``shape``) to every row of
+    arguments of trailing sizes ``dims``, broadcast over their leading axes: ``(*batch,
+    *shape)``."""
     arrays = [np.asarray(a, dtype=np.float64) for a in args]
     batch = np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
     flat = [
         np.broadcast_to(a, (*batch, d)).reshape(-1, d) for a, d in zip(arrays, dims, strict=True)
     ]
-    out = [np.asarray(fn(*row), dtype=np.float64) for row in zip(*flat, strict=True)]
-    if not out:
-        raise ValueError("no rows to evaluate")
-    return np.stack(out).reshape(*batch, *out[0].shape)
+    out = np.empty((flat[0].shape[0] if flat else 0, *shape))
+    for i, row in enumerate(zip(*flat, strict=True)):
+        out[i] = np.asarray(fn(*row), dtype=np.float64)
+    return out.reshape(*batch, *shape)
 
 
 class MeasuredPlant(ControlAffinePlant):
@@ -72,10 +78,17 @@ class MeasuredPlant(ControlAffinePlant):
     ``a``, ``d`` are held over each sample (as a sampled actuator channel holds them).
     """
 
-    #: ptirl's closed loop calls :meth:`sample` instead of integrating.
-    sampled: ClassVar[bool] = True
     #: ``True``: the NumPy methods accept a batch of rows in one call.
     batched: ClassVar[bool] = False
+    #: The maps are host callbacks: JAX cannot differentiate them.
+    differentiable: ClassVar[bool] = False
+    #: Serialises the calls into the plant's code (XLA calls back from several threads).
+    _lock: ClassVar[threading.Lock] = threading.Lock()
+
+    @property
+    def sampled(self) -> bool:
+        """``True``: ptirl's closed loop calls :meth:`sample` instead of integrating."""
+        return True
 
     @abc.abstractmethod
     def measure(self, x: np.ndarray, v: np.ndarray, d: np.ndarray, dt: float) -> np.ndarray:
@@ -109,27 +122,34 @@ class MeasuredPlant(ControlAffinePlant):
             if not np.all(np.isfinite(out)):
                 raise ValueError(f"{name}.{method}(x) has non-finite entries at x = {x.tolist()}")
 
-    def _host(self, fn: Callable[..., Any], dims: tuple[int, ...]) -> Callable[..., np.ndarray]:
-        if self.batched:
-            return lambda *a: np.asarray(fn(*(np.asarray(x) for x in a)), dtype=np.float64)
-        return lambda *a: rows(fn, dims, *a)
+    def _host(
+        self, fn: Callable[..., Any], dims: tuple[int, ...], shape: tuple[int, ...]
+    ) -> Callable[..., np.ndarray]:
+        def call(*args: np.ndarray) -> np.ndarray:
+            with self._lock:
+                if self.batched:
+                    return np.asarray(fn(*(np.asarray(a) for a in args)), dtype=np.float64)
+                return rows(fn, dims, shape, *args)
+
+        return call
 
     def sample(self, x: jax.Array, v: jax.Array, d: jax.Array, dt: float) -> jax.Array:
         """:meth:`measure` from traced code (one sample, ``v`` and ``d`` held)."""
         n, m, s = self.n_state, self.n_input, self.n_disturbance
-        step = self._host(lambda x, v, d: self.measure(x, v, d, dt), (n, m, s))
+        step = self._host(lambda x, v, d: self.measure(x, v, d, dt), (n, m, s), (n,))
         args = (jnp.asarray(a, dtype=jnp.float64) for a in (x, v, d))
         return host_call(step, (n,), *args)
 
     def input_map(self, x: jax.Array) -> jax.Array:
         """``g(x)`` from :meth:`known_input_map`."""
-        fn = self._host(self.known_input_map, (self.n_state,))
-        return host_call(fn, (self.n_state, self.n_input), jnp.asarray(x, dtype=jnp.float64))
+        shape = (self.n_state, self.n_input)
+        fn = self._host(self.known_input_map, (self.n_state,), shape)
+        return host_call(fn, shape, jnp.asarray(x, dtype=jnp.float64))
 
     def disturbance_map(self, x: jax.Array) -> jax.Array:
         """``k(x)`` from :meth:`known_disturbance_map`."""
-        fn = self._host(self.known_disturbance_map, (self.n_state,))
         shape = (self.n_state, self.n_disturbance)
+        fn = self._host(self.known_disturbance_map, (self.n_state,), shape)
         return host_call(fn, shape, jnp.asarray(x, dtype=jnp.float64))
 
     def drift(self, x: jax.Array) -> jax.Array:

@@ -18,10 +18,12 @@ constraints) and the clamping of controls to ``ctrlrange`` are switched off, bec
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import math
 import threading
+from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 from typing import Any, ClassVar, Literal, final
@@ -54,6 +56,18 @@ def _mujoco() -> Any:
     except ImportError:
         raise ImportError(_INSTALL) from None
     return mujoco
+
+
+@contextlib.contextmanager
+def _quiet(mujoco: Any) -> Iterator[None]:
+    """MuJoCo's warnings dropped for the block (instead of printed and written to
+    MUJOCO_LOG.TXT in the working directory): the caller reads the warning counters."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: None)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def _resolve(file: str | None) -> Path:
@@ -106,6 +120,12 @@ def _check_model(model: Any, name: str) -> None:
         raise ValueError(
             f"MJCF model {name!r} has actuator activation states (na = {model.na}); "
             "allowed: actuators without dynamics (dyntype none), so that x = (q − q_eq, q̇)"
+        )
+    if np.any(model.actuator_forcelimited) or np.any(model.jnt_actfrclimited):
+        raise ValueError(
+            f"MJCF model {name!r} limits actuator forces (forcerange or actuatorfrcrange); "
+            "allowed: no force limits, so that the force is affine in the control (ptirl "
+            "bounds |u| < ū itself)"
         )
     fixed = int(mujoco.mjtGain.mjGAIN_FIXED)
     for i in range(model.nu):
@@ -174,9 +194,9 @@ class MujocoPlant(ControlAffinePlant):
     _lock: Any = dataclasses.field(init=False, repr=False)
     _q_eq: np.ndarray = dataclasses.field(init=False, repr=False)
     _gain: np.ndarray = dataclasses.field(init=False, repr=False)
-    _timestep: float = dataclasses.field(init=False, repr=False)
     #: :func:`ptirl.simulate.plant_rhs` calls :meth:`dynamics` (one ``mj_forward``) per stage.
     fused_dynamics: ClassVar[bool] = True
+    differentiable: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
         if self.disturbance not in ("actuators", "joints"):
@@ -203,7 +223,6 @@ class MujocoPlant(ControlAffinePlant):
         object.__setattr__(self, "_mjdata", mujoco.MjData(model))
         object.__setattr__(self, "_lock", threading.Lock())
         object.__setattr__(self, "path", str(path))
-        object.__setattr__(self, "_timestep", float(model.opt.timestep))
         gain = np.asarray(model.actuator_gainprm[:, 0], dtype=np.float64)
         object.__setattr__(self, "_gain", gain)
         G = np.asarray(self.host_input_map(np.zeros(2 * nv)))
@@ -278,11 +297,11 @@ class MujocoPlant(ControlAffinePlant):
         batch, X, V, D = self._rows(x, v, d)
         out = np.empty_like(X)
         joints = self.disturbance == "joints"
-        steps = max(1, math.ceil(dt / self._timestep - 1e-9))
+        steps = max(1, math.ceil(dt / self.model.opt.timestep - 1e-9))
         bad = [int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL)]
         bad += [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADCTRL)]
-        with self._lock:
-            model.opt.timestep = dt / steps
+        with self._lock, _quiet(mujoco):
+            timestep, model.opt.timestep = model.opt.timestep, dt / steps
             data = self._mjdata
             for i in range(X.shape[0]):
                 rows = (X[i], V[i], D[i])
@@ -303,6 +322,7 @@ class MujocoPlant(ControlAffinePlant):
                 reset = any(data.warning[w].number for w in bad)
                 out[i, :nv] = np.nan if reset else data.qpos - self._q_eq
                 out[i, nv:] = np.nan if reset else data.qvel
+            model.opt.timestep = timestep
         return out.reshape(*batch, self.n_state)
 
     def sample(self, x: jax.Array, v: jax.Array, d: jax.Array, dt: float) -> jax.Array:

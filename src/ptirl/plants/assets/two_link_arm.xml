@@ -3,8 +3,9 @@
   its default parameters, so that the MuJoCo plant and the built-in one are the same ODE.
 
   Links hang along -z from hinges about y (q = 0: hanging down, the origin), centres of mass
-  lc1 = lc2 = 0.5 m below each hinge, l1 = 0.35 g / 2.6 m, g = 9.81 m/s²; the masses and
-  inertias solve (docs/tutorials/mujoco_arm.md derives them)
+  lc1 = lc2 = 0.5 m below each hinge, l1 = 0.35 g / 2.6 m, g = 9.81 m/s²; the masses m1, m2
+  and the inertias I1, I2 about the centres of mass solve the closed form's coefficients
+  (M11 = a + 2b cos q2, M12 = c + b cos q2, M22 = c, G as in TwoLinkManipulator)
       a − c = m1 lc1² + I1 + m2 l1² = 1.90,  b = m2 l1 lc2 = 0.35,  c = m2 lc2² + I2 = 0.80,
       g (m1 lc1 + m2 l1) = 8.5,  g m2 lc2 = 2.6,
   with viscous joint damping D = diag(0.12, 0.08) and one motor (gear 1) per joint.
