@@ -27,6 +27,7 @@ from ptirl.plants.learned import LearnedPlant
 from ptirl.signals import PaperAttack
 from ptirl.warmstart.data import collect_excitation_data
 
+import jax  # isort: skip
 import jax.numpy as jnp  # isort: skip
 
 
@@ -324,6 +325,39 @@ def test_the_stage_acts_with_the_found_weights_and_charges_its_plant_time(
     np.testing.assert_array_equal(
         prep.controller.initial_policy(x), prep.controller.policy(jnp.asarray(prep.weights), x)[0]
     )
+
+
+class _Drawn(Exception):
+    """Stops a preparation at its first optimisation, with the training draws."""
+
+
+@pytest.mark.slow
+def test_the_nominal_start_replaces_the_first_training_start_only(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from ptirl.experiments import model_based
+    from ptirl.experiments.run import RunFailed
+
+    def optimise(plant, basis, game, draws, *a, **kw):
+        raise _Drawn(jax.tree.map(np.asarray, draws))
+
+    monkeypatch.setattr(model_based, "optimise_policy", optimise)
+    drawn = {}
+    for nominal in (False, True):
+        sc = _scenario(starts=5, excitation_trajectories=4, nominal_start=nominal)
+        sc = updated(sc, {"learner": {"bank": {"windows": 250}}})
+        with pytest.raises(RunFailed) as failed:
+            ptirl.prepare(sc)
+        cause = failed.value.__cause__
+        assert isinstance(cause, _Drawn), cause
+        drawn[nominal] = cause.args[0]
+    (x_rand, a_rand, d_rand), (x_nom, a_nom, d_nom) = drawn[False], drawn[True]
+    np.testing.assert_array_equal(x_nom[0], sc.simulation.x0)
+    assert not np.allclose(x_rand[0], sc.simulation.x0)
+    np.testing.assert_array_equal(x_nom[1:], x_rand[1:])
+    for got, want in ((a_nom, a_rand), (d_nom, d_rand)):
+        for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+            np.testing.assert_array_equal(g, w)
 
 
 def test_the_example_scenario_is_the_model_based_protocol() -> None:

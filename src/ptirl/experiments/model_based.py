@@ -340,12 +340,14 @@ def model_based_search(
     disturbances: RandomSignals,
     rng: np.random.Generator,
     progress: Callable[[str], None] = lambda _: None,
+    x0: Any = None,
 ) -> ModelBasedResult:
     """The protocol of the module docstring with the settings of ``spec``
     (:class:`ptirl.experiments.scenario.ModelBasedSpec`). ``plant`` is only *run*
     (experiments: states in, inputs out); its drift is never read. ``radius``: the ball of
     the starts; ``model_radius``: where the fit is trusted (``Ω``). Draws come from ``rng``
-    in a fixed order."""
+    in a fixed order. ``x0``: the run's start, the first training start when
+    ``spec.nominal_start``."""
     t_wall = time.perf_counter()
     n, dt = plant.n_state, spec.dt
     u_bar = np.asarray(game.u_bar, dtype=np.float64)
@@ -362,6 +364,10 @@ def model_based_search(
         f"{spec.excitation_horizon:g} s"
     )
     train_x0, train_a, train_d = training_draws(spec, n, radius, attacks, disturbances, rng)
+    if getattr(spec, "nominal_start", False):
+        if x0 is None:
+            raise ValueError("nominal_start needs the run's start x0")
+        train_x0[0] = np.asarray(x0, dtype=np.float64)
     features = PolynomialBasis(n, degrees=tuple(spec.model_degrees))
 
     def policy(w: np.ndarray) -> Callable[[jax.Array], jax.Array]:

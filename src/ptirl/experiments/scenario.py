@@ -403,6 +403,12 @@ class ModelBasedSpec(BaseModel):
         description="the found policy acts while t < this [s] and the online critic learns "
         "alongside; then the critic's policy acts; default (unset): the whole run",
     )
+    nominal_start: bool = Field(
+        False,
+        description="the first training draw starts from simulation.x0 (the start the run "
+        "will have) instead of a random state; its attack, its disturbance and the other "
+        "draws are unchanged",
+    )
 
 
 #: ``[learner.search]``: the policy search before the online run, by ``kind``.

@@ -649,6 +649,7 @@ class ModelBasedSearch(Stage):
             disturbances=disturbances,
             rng=ctx.rng,
             progress=ctx.say,
+            x0=sc.simulation.x0,
         )
         info = found.summary()
         info.update(until=spec.until, deadline_weight=spec.deadline_weight)
