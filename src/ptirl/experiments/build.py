@@ -122,11 +122,7 @@ def construct_plant(sc: Scenario) -> ControlAffinePlant:
         if spec.model in _PLANTS:
             if spec.model == "linear":
                 params = {key: np.asarray(val, dtype=float) for key, val in params.items()}
-            if spec.model == "mujoco" and isinstance(params.get("equilibrium"), list):
-                params["equilibrium"] = tuple(params["equilibrium"])
             plant = _PLANTS[spec.model](**params)
-            if spec.model == "mujoco":  # a model file: its origin is checked like a user's
-                validate_plant(plant)
         else:
             plant = load_plant(spec.model, **params)
     except Exception as exc:  # the user's plant (or its parameters) failed: say where

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike
 
 import ptirl._jax  # noqa: F401
 from ptirl.plants.base import ControlAffinePlant
-from ptirl.plants.host import host_call
+from ptirl.plants.host import host_call, rows
 
 # isort: split
 import jax
@@ -231,6 +231,12 @@ class MujocoPlant(ControlAffinePlant):
                 f"MJCF model {path.name!r}: the actuators' moment arms are singular at q_eq; "
                 "allowed: an invertible square mapping"
             )
+        f0 = self.host_dynamics(np.zeros(2 * nv), np.zeros(nu), np.zeros(s))
+        if np.max(np.abs(f0)) > 1e-12:
+            raise ValueError(
+                f"MJCF model {path.name!r}: f(0) = {f0.tolist()} at q_eq = {q_eq.tolist()}; "
+                "allowed: f(0) = 0 (set equilibrium or keyframe to a rest position)"
+            )
 
     def _equilibrium(self, model: Any, name: str) -> np.ndarray:
         mujoco = _mujoco()
@@ -243,6 +249,7 @@ class MujocoPlant(ControlAffinePlant):
             return np.array(model.key_qpos[key], dtype=np.float64)
         if self.equilibrium is None:
             return np.array(model.qpos0, dtype=np.float64)
+        object.__setattr__(self, "equilibrium", tuple(self.equilibrium))  # a TOML list too
         q = np.asarray(self.equilibrium, dtype=np.float64)
         if q.shape != (model.nq,) or not np.all(np.isfinite(q)):
             raise ValueError(
@@ -260,33 +267,25 @@ class MujocoPlant(ControlAffinePlant):
         """The joint positions at the origin ``x = 0``."""
         return np.array(self._q_eq)
 
-    def _at(self, x: np.ndarray, ctrl: np.ndarray, force: np.ndarray | None) -> Any:
+    def _set(self, x: np.ndarray, v: np.ndarray, d: np.ndarray) -> Any:
+        """The shared ``MjData`` at state ``x`` with controls ``v`` and the disturbance ``d``
+        (added to the controls, or as generalised forces: ``disturbance``); under the lock."""
         nv = self.model.nv
         data = self._mjdata
         data.qpos[:] = self._q_eq + x[:nv]
         data.qvel[:] = x[nv:]
-        data.ctrl[:] = ctrl
-        data.qfrc_applied[:] = 0.0 if force is None else force
-        _mujoco().mj_forward(self.model, data)
+        joints = self.disturbance == "joints"
+        data.ctrl[:] = v if joints else v + d
+        data.qfrc_applied[:] = d if joints else 0.0
         return data
-
-    def _rows(
-        self, x: ArrayLike, v: ArrayLike, d: ArrayLike
-    ) -> tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]:
-        """``(batch, X, V, D)``: the arguments broadcast over their leading axes, as rows."""
-        arrays = [np.asarray(a, dtype=np.float64) for a in (x, v, d)]
-        batch = np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
-        dims = (self.n_state, self.n_input, self.n_disturbance)
-        X, V, D = (
-            np.broadcast_to(a, (*batch, k)).reshape(-1, k)
-            for a, k in zip(arrays, dims, strict=True)
-        )
-        return batch, X, V, D
 
     @property
     def sampled(self) -> bool:
         """``integrator = "mujoco"``: each sample is measured by ``mj_step``."""
         return self.integrator == "mujoco"
+
+    def _dims(self) -> tuple[int, int, int]:
+        return self.n_state, self.n_input, self.n_disturbance
 
     def host_sample(self, x: ArrayLike, v: ArrayLike, d: ArrayLike, dt: float) -> np.ndarray:
         """The state after one sample by MuJoCo's own integrator (the model's ``integrator``
@@ -294,36 +293,31 @@ class MujocoPlant(ControlAffinePlant):
         ``v`` and ``d`` held; over leading batch axes as :meth:`host_dynamics`."""
         mujoco = _mujoco()
         model, nv = self.model, self.model.nv
-        batch, X, V, D = self._rows(x, v, d)
-        out = np.empty_like(X)
-        joints = self.disturbance == "joints"
-        steps = max(1, math.ceil(dt / self.model.opt.timestep - 1e-9))
-        bad = [int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL)]
-        bad += [int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADCTRL)]
+        steps = max(1, math.ceil(dt / model.opt.timestep - 1e-9))
+        warnings = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL")
+        bad = [int(getattr(mujoco.mjtWarning, w)) for w in warnings]
+
+        def one(x: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray:
+            # mj_step resets a state it finds non-finite or beyond 1e10 (and says so in
+            # MUJOCO_LOG.TXT): a diverged sample must stay non-finite for ptirl to see it
+            if not all(np.all(np.abs(r) < _HUGE) for r in (x, v, d)):
+                return np.full(x.shape, np.nan)
+            data = self._set(x, v, d)
+            data.time = 0.0
+            for w in bad:
+                data.warning[w].number = 0
+            for _ in range(steps):
+                mujoco.mj_step(model, data)
+            if any(data.warning[w].number for w in bad):
+                return np.full(x.shape, np.nan)
+            return np.concatenate([data.qpos - self._q_eq, data.qvel[:nv]])
+
         with self._lock, _quiet(mujoco):
             timestep, model.opt.timestep = model.opt.timestep, dt / steps
-            data = self._mjdata
-            for i in range(X.shape[0]):
-                rows = (X[i], V[i], D[i])
-                # mj_step resets a state it finds non-finite or beyond 1e10 (and says so in
-                # MUJOCO_LOG.TXT): a diverged sample must stay non-finite for ptirl to see it
-                if not all(np.all(np.abs(r) < _HUGE) for r in rows):
-                    out[i] = np.nan
-                    continue
-                data.qpos[:] = self._q_eq + X[i, :nv]
-                data.qvel[:] = X[i, nv:]
-                data.ctrl[:] = V[i] if joints else V[i] + D[i]
-                data.qfrc_applied[:] = D[i] if joints else 0.0
-                data.time = 0.0
-                for w in bad:
-                    data.warning[w].number = 0
-                for _ in range(steps):
-                    mujoco.mj_step(model, data)
-                reset = any(data.warning[w].number for w in bad)
-                out[i, :nv] = np.nan if reset else data.qpos - self._q_eq
-                out[i, nv:] = np.nan if reset else data.qvel
-            model.opt.timestep = timestep
-        return out.reshape(*batch, self.n_state)
+            try:
+                return rows(one, self._dims(), (self.n_state,), x, v, d)
+            finally:
+                model.opt.timestep = timestep
 
     def sample(self, x: jax.Array, v: jax.Array, d: jax.Array, dt: float) -> jax.Array:
         """One sample by ``mj_step`` from traced code (``integrator = "mujoco"``)."""
@@ -335,46 +329,45 @@ class MujocoPlant(ControlAffinePlant):
     def host_dynamics(self, x: ArrayLike, v: ArrayLike, d: ArrayLike) -> np.ndarray:
         """``f(x) + g(x) v + k(x) d`` by ``mj_forward`` on the host, over leading batch axes:
         ``x`` (..., n), ``v`` (..., m), ``d`` (..., s) broadcast together."""
-        batch, X, V, D = self._rows(x, v, d)
-        out = np.empty_like(X)
-        nv = self.model.nv
-        joints = self.disturbance == "joints"
+        mujoco, nv = _mujoco(), self.model.nv
+
+        def one(x: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray:
+            data = self._set(x, v, d)
+            mujoco.mj_forward(self.model, data)
+            return np.concatenate([x[nv:], data.qacc])
+
         with self._lock:
-            for i in range(X.shape[0]):
-                ctrl = V[i] if joints else V[i] + D[i]
-                data = self._at(X[i], ctrl, D[i] if joints else None)
-                out[i, :nv] = X[i, nv:]
-                out[i, nv:] = data.qacc
-        return out.reshape(*batch, self.n_state)
+            return rows(one, self._dims(), (self.n_state,), x, v, d)
 
     def _host_maps(self, x: ArrayLike, which: str) -> np.ndarray:
+        """``g`` (``which = "input"``) or ``k`` at the rows of ``x``: ``[0; M⁻¹ rhs]`` with
+        ``rhs`` the moment arms times the gains (actuated), or ``I`` (``"joints"``)."""
         mujoco = _mujoco()
-        x_ = np.asarray(x, dtype=np.float64)
-        batch = x_.shape[:-1]
         n, nv, nu = self.n_state, self.model.nv, self.model.nu
-        X = x_.reshape(-1, n)
         cols = nu if which == "input" else self.n_disturbance
-        out = np.zeros((X.shape[0], n, cols))
-        moment = np.zeros((nu, nv))
-        solved = np.zeros((cols, nv))
         actuated = which == "input" or self.disturbance == "actuators"
+        moment, solved = np.zeros((nu, nv)), np.zeros((cols, nv))
+        zeros = (np.zeros(nu), np.zeros(self.n_disturbance))
+
+        def one(x: np.ndarray) -> np.ndarray:
+            data = self._set(x, *zeros)
+            mujoco.mj_forward(self.model, data)
+            if actuated:
+                mujoco.mju_sparse2dense(
+                    moment,
+                    data.actuator_moment,
+                    data.moment_rownnz,
+                    data.moment_rowadr,
+                    data.moment_colind,
+                )
+                rhs = self._gain[:, None] * moment
+            else:
+                rhs = np.eye(nv)
+            mujoco.mj_solveM(self.model, data, solved, np.ascontiguousarray(rhs))
+            return np.concatenate([np.zeros((n - nv, cols)), solved.T])
+
         with self._lock:
-            for i in range(X.shape[0]):
-                data = self._at(X[i], np.zeros(nu), None)
-                if actuated:
-                    mujoco.mju_sparse2dense(
-                        moment,
-                        data.actuator_moment,
-                        data.moment_rownnz,
-                        data.moment_rowadr,
-                        data.moment_colind,
-                    )
-                    rhs = self._gain[:, None] * moment
-                else:
-                    rhs = np.eye(nv)
-                mujoco.mj_solveM(self.model, data, solved, np.ascontiguousarray(rhs))
-                out[i, nv:] = solved.T
-        return out.reshape(*batch, n, cols)
+            return rows(one, (n,), (n, cols), x)
 
     def host_input_map(self, x: ArrayLike) -> np.ndarray:
         """``g(x)`` (..., n, m) by MuJoCo on the host (the numbers a controller is given)."""
