@@ -9,11 +9,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.integrate
+import scipy.linalg
 import scipy.optimize
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ptirl.game import (
+    UNROLLED_SOLVE_ORDER,
     Game,
     Saddle,
     control_penalty,
@@ -21,6 +23,7 @@ from ptirl.game import (
     hamiltonian,
     running_cost,
     saddle_policies,
+    spd_solve,
     state_penalty,
 )
 
@@ -380,6 +383,26 @@ def test_saddle_policies_batch_and_jit(game: Game) -> None:
         for b, j, s1 in zip(batched, jitted, single, strict=True):
             np.testing.assert_allclose(b[i], s1, rtol=1e-14)
             np.testing.assert_allclose(j[i], s1, rtol=1e-14)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, UNROLLED_SOLVE_ORDER, UNROLLED_SOLVE_ORDER + 2])
+def test_spd_solve_matches_scipy_for_written_out_and_library_orders(m: int) -> None:
+    # both paths (written out up to UNROLLED_SOLVE_ORDER, LAPACK above) against SciPy's
+    # Cholesky solve, with leading batch axes and an ill-conditioned matrix
+    rng = np.random.default_rng(m)
+    q, _ = np.linalg.qr(rng.standard_normal((m, m)))
+    for spectrum in (1.0 + rng.random(m), np.logspace(0, 8, m)):
+        A = (q * spectrum) @ q.T
+        A = 0.5 * (A + A.T)
+        b = rng.standard_normal((3, 5, m))
+        want = scipy.linalg.cho_solve(scipy.linalg.cho_factor(A), b.reshape(-1, m).T).T
+        got = np.asarray(spd_solve(A, b)).reshape(-1, m)
+        scale = np.linalg.cond(A) * np.max(np.abs(want))
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-14 * scale)
+        jitted = np.asarray(jax.jit(spd_solve)(A, b[0, 0]))
+        np.testing.assert_allclose(jitted, want[0], rtol=0, atol=1e-14 * scale)
+    with pytest.raises(ValueError, match="spd_solve needs M"):
+        spd_solve(np.eye(m), np.zeros(m + 1))
 
 
 def test_saddle_policies_shape_errors(game: Game) -> None:

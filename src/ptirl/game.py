@@ -32,6 +32,7 @@ from ptirl._checks import check_positive, check_real
 
 __all__ = [
     "PREACTIVATION_LIMIT",
+    "UNROLLED_SOLVE_ORDER",
     "Game",
     "Saddle",
     "control_penalty",
@@ -39,6 +40,7 @@ __all__ = [
     "hamiltonian",
     "running_cost",
     "saddle_policies",
+    "spd_solve",
     "state_penalty",
 ]
 
@@ -246,8 +248,43 @@ def _last_axis(name: str, v: jax.Array, size: int) -> None:
         raise ValueError(f"{name} has shape {v.shape}; expected (..., {size})")
 
 
-def _solve(M: jax.Array, b: jax.Array) -> jax.Array:
-    return jnp.linalg.solve(M, b[..., None])[..., 0]
+#: Largest order of ``T`` and ``S`` whose solves are written out (:func:`spd_solve`).
+UNROLLED_SOLVE_ORDER = 8
+
+
+def spd_solve(M: ArrayLike, b: ArrayLike) -> jax.Array:
+    """``M⁻¹ b`` along the last axis of ``b`` (leading axes broadcast) for a symmetric
+    positive-definite ``M`` (m, m), as :func:`saddle_policies` solves with ``T`` and ``S``.
+
+    Up to ``m = UNROLLED_SOLVE_ORDER`` the Cholesky factorisation and the two triangular
+    solves are written out as elementwise operations, which XLA fuses into the caller's
+    kernels; above it, ``jnp.linalg.solve``. LAPACK's factorisation is a library call with
+    its pivoting loops on every evaluation: inside a compiled loop over constant ``T`` and
+    ``S`` XLA hoists it, but one compiled controller step called from Python paid it at
+    every sample (most of the step's policy part; docs/results.md, "Any plant you can
+    measure"). The result agrees with LAPACK's to rounding (tests/test_game.py).
+    """
+    M, b = _as64(M), _as64(b)
+    m = M.shape[-1]
+    if M.shape != (m, m) or b.shape[-1:] != (m,):
+        raise ValueError(f"spd_solve needs M (m, m) and b (..., m); got {M.shape}, {b.shape}")
+    if m > UNROLLED_SOLVE_ORDER:
+        return jnp.linalg.solve(M, b[..., None])[..., 0]
+    L: dict[tuple[int, int], jax.Array] = {}
+    for j in range(m):
+        diag = M[j, j] - sum((L[j, k] * L[j, k] for k in range(j)), jnp.zeros(()))
+        L[j, j] = jnp.sqrt(diag)
+        for i in range(j + 1, m):
+            off = M[i, j] - sum((L[i, k] * L[j, k] for k in range(j)), jnp.zeros(()))
+            L[i, j] = off / L[j, j]
+    y: list[jax.Array] = []
+    for i in range(m):  # L y = b
+        y.append((b[..., i] - sum((L[i, k] * y[k] for k in range(i)), jnp.zeros(()))) / L[i, i])
+    x: list[jax.Array] = [jnp.zeros(())] * m
+    for i in reversed(range(m)):  # Lᵀ x = y
+        rest = sum((L[k, i] * x[k] for k in range(i + 1, m)), jnp.zeros(()))
+        x[i] = (y[i] - rest) / L[i, i]
+    return jnp.stack(jnp.broadcast_arrays(*x), axis=-1)
 
 
 def _s_tanh_minus_log_cosh(s: jax.Array) -> jax.Array:
@@ -441,8 +478,8 @@ def saddle_policies(grad_V: ArrayLike, g: ArrayLike, k: ArrayLike, game: Game) -
     kV = jnp.einsum("...ns,...n->...s", k, grad_V)
     s_u = jnp.clip(0.5 * gV / (game.r * game.u_bar), -PREACTIVATION_LIMIT, PREACTIVATION_LIMIT)
     u = -game.u_bar * jnp.tanh(s_u)
-    a = _solve(game.T, gV) / (2.0 * game.gamma_a**2)
-    d = _solve(game.S, kV) / (2.0 * game.gamma_d**2)
+    a = spd_solve(game.T, gV) / (2.0 * game.gamma_a**2)
+    d = spd_solve(game.S, kV) / (2.0 * game.gamma_d**2)
     return Saddle(u=u, a=a, d=d, s_u=s_u)
 
 
