@@ -22,7 +22,10 @@ with the state as one flat array, show how much of it is the call itself. The
 paths give the same inputs (checked). Medians of ``--repeat``; compare numbers of one
 invocation (these machines are shared and noisy).
 
-    python benchmarks/bench_external_step.py [--steps 2000] [--repeat 3] [--json FILE]
+    python benchmarks/bench_external_step.py [--steps 2000] [--repeat 3] [--pin CPU] [--json FILE]
+
+``--pin CPU`` runs the process on one CPU, as a hardware loop is run; on this 2-core machine
+that halves the loops' times (docs/results.md).
 """
 
 from __future__ import annotations

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
@@ -93,12 +94,31 @@ def median_seconds(fn: Callable[[], Any], repeat: int) -> float:
 
 
 def step_arguments(doc: str, steps: int) -> argparse.Namespace:
-    """``--steps`` (default ``steps``), ``--repeat`` (3) and ``--json FILE``, parsed."""
+    """``--steps`` (default ``steps``), ``--repeat`` (3), ``--json FILE`` and ``--pin CPU``,
+    parsed; with ``--pin`` the process runs on that CPU from here on (:func:`pin`)."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--steps", type=int, default=steps)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", type=Path, default=None)
-    return ap.parse_args()
+    ap.add_argument(
+        "--pin",
+        type=int,
+        default=None,
+        metavar="CPU",
+        help="run every thread on this CPU, as a real-time loop is run (Linux; what "
+        "`taskset -c CPU` does from outside)",
+    )
+    args = ap.parse_args()
+    if args.pin is not None:
+        pin(args.pin)
+    return args
+
+
+def pin(cpu: int) -> None:
+    """Every thread of this process, and the threads they start later (JAX's CPU runtime
+    starts its pool at the first computation), on ``cpu``."""
+    for tid in os.listdir("/proc/self/task"):
+        os.sched_setaffinity(int(tid), {cpu})
 
 
 def machine() -> dict[str, Any]:
@@ -106,6 +126,7 @@ def machine() -> dict[str, Any]:
     return {
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
         "device": str(jax.devices()[0]),
+        "cpus": ",".join(map(str, sorted(os.sched_getaffinity(0)))),
         "jax": jax.__version__,
     }
 

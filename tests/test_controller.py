@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import jax
+import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -98,22 +99,13 @@ def test_the_compiled_step_is_the_step_and_a_donated_state_is_consumed() -> None
     assert before.weights.is_deleted()
 
 
-@pytest.mark.slow
-def test_the_flat_step_is_the_step_and_its_state_comes_back() -> None:
-    """Over more than a window (5 samples) with probing, the off-policy correction, a
-    recording stack and a learning critic: the same inputs as ``step``, the same state back
-    from ``flat.state``, maps as numbers too."""
+def _flat_against_step(ctrl: IRLController, state, t0: int):
+    """8 samples from sample ``t0`` by ``step`` and by ``flat_step`` (maps called, and as
+    numbers): the same inputs; returns the plain steps' state, the flat one's, the flat step."""
     plant = TwoLinkManipulator()
-    ctrl = dataclasses.replace(
-        _ctrl(off_policy="full", probe=lambda t: jnp.array([0.3, -0.2]), probe_until=1.0),
-        critic=FixedTimeCritic(gain=100.0),
-        recording="fill",
-        record_until=1.0,
-    )
-    state = ctrl.init(W, k=3)
     flat = ctrl.flat_step(state)
     z, z_maps = flat.z0, flat.z0
-    for i in range(8):
+    for i in range(t0, t0 + 8):
         t, x = jnp.asarray(i * 1e-3), X * (1.0 - 0.01 * i)
         g = np.asarray(plant.input_map(x))
         k = np.asarray(plant.disturbance_map(x))
@@ -126,7 +118,34 @@ def test_the_flat_step_is_the_step_and_its_state_comes_back() -> None:
     for a, b in zip(jax.tree.leaves(back), jax.tree.leaves(state), strict=True):
         assert a.dtype == b.dtype
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-15)
-    assert int(back.n_steps) == 8
+    assert int(back.n_steps) == t0 + 8
     assert bool(out.window_valid)
+    return state, back, flat
+
+
+@pytest.mark.slow
+def test_the_flat_step_is_the_step_and_its_state_comes_back() -> None:
+    """Over more than a window (5 samples) with probing, the off-policy correction, a
+    recording stack and a learning critic: the same inputs as ``step``, the same state back
+    from ``flat.state``, maps as numbers too. Then the same controller recording nothing
+    from there: its stack is compiled in and left out of the flat state, and still the
+    same inputs and state."""
+    ctrl = dataclasses.replace(
+        _ctrl(off_policy="full", probe=lambda t: jnp.array([0.3, -0.2]), probe_until=1.0),
+        critic=FixedTimeCritic(gain=100.0),
+        recording="fill",
+        record_until=1.0,
+    )
+    state, back, flat = _flat_against_step(ctrl, ctrl.init(W, k=3), 0)
     assert int(np.sum(np.asarray(back.stack.filled))) == 3  # windows were recorded
     assert not np.allclose(np.asarray(back.weights), np.asarray(W))  # and learned from
+    whole = jax.flatten_util.ravel_pytree(state)[0].size
+    assert flat.z0.size == whole
+
+    frozen = dataclasses.replace(ctrl, recording="none")
+    later, back, flat = _flat_against_step(frozen, state, 8)
+    stack_numbers = sum(np.size(a) for a in jax.tree.leaves(state.stack)) + 2  # σ_min, cond
+    assert flat.z0.size == whole - stack_numbers
+    for a, b in zip(jax.tree.leaves(back.stack), jax.tree.leaves(state.stack), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # the stack, unchanged
+    assert not np.allclose(np.asarray(later.weights), np.asarray(state.weights))  # learning

@@ -230,15 +230,28 @@ class IRLController:
         compute (``benchmarks/bench_external_step.py``, docs/results.md); one vector in, one
         vector and the applied input out, remove that part. The integer and boolean parts
         of the state (sample counters, the stack's filled flags) travel as exact float64
-        values. ``g``, ``k``: the maps at ``x`` as numbers, or both left out (:meth:`step`).
+        values. A controller that records nothing (``recording = "none"``) never changes its
+        replay stack and the stack's σ_min and cond: they are compiled into the step as
+        constants of ``state`` and left out of ``z`` (at the paper's sizes 1,096 numbers
+        instead of 3,498), as a compiled loop keeps them out of its iterations. ``g``,
+        ``k``: the maps at ``x`` as numbers, or both left out (:meth:`step`).
         """
-        z0, unravel = ravel_pytree(state)
+        fixed = (
+            {"stack": state.stack, "sigma_min": state.sigma_min, "cond": state.cond}
+            if self.recording == "none"
+            else {}
+        )
+        gaps: dict[str, Any] = dict.fromkeys(fixed)  # the fixed fields, left out of z
+        z0, unravel = ravel_pytree(state._replace(**gaps))
+
+        def whole(z: jnp.ndarray) -> ControllerState:
+            return unravel(z)._replace(**fixed)
 
         def flat(z: jnp.ndarray, t: jnp.ndarray, x: jnp.ndarray, *maps: jnp.ndarray) -> Any:
-            new, out = self.step(unravel(z), t, x, *maps)
-            return ravel_pytree(new)[0], out.u
+            new, out = self.step(whole(z), t, x, *maps)
+            return ravel_pytree(new._replace(**gaps))[0], out.u
 
-        return FlatStep(z0=z0, step=jax.jit(flat), state=unravel)
+        return FlatStep(z0=z0, step=jax.jit(flat), state=whole)
 
     def step(
         self,
