@@ -153,7 +153,7 @@ def test_research_script_imports_and_parses(script, monkeypatch, capsys):
     assert f"python research/{script.name}" in doc
 
 
-def _report(seed, pt_norm, baseline_norms, passes, status="ok"):
+def _report(seed, pt_norm, baseline_norms, passes, status="ok", entry=2.1):
     """A minimal report.json of ``ptirl reproduce`` for research/seed_tables.py."""
     runs = [
         {
@@ -164,6 +164,7 @@ def _report(seed, pt_norm, baseline_norms, passes, status="ok"):
             "status": status if p == "warm-start" else "ok",
             "reason": "state left Ω (‖x‖ = 4.02 > 4) at t = 0.158 s" if status != "ok" else None,
             "state_norm_at_deadline": None if status != "ok" and p == "warm-start" else pt_norm,
+            "entry_time": None if status != "ok" and p == "warm-start" else entry,
         }
         for p in ("warm-start", "deadline-search")
     ]
@@ -177,6 +178,7 @@ def _report(seed, pt_norm, baseline_norms, passes, status="ok"):
                 "status": "ok",
                 "reason": None,
                 "state_norm_at_deadline": norm,
+                "entry_time": 5.0,
             }
         )
     claims = {
@@ -190,13 +192,16 @@ def test_seed_tables_reads_the_reports(tmp_path, monkeypatch, capsys):
     import json
 
     reports = {
-        "b": _report(1, 0.03, (0.12, 0.2), {"warm-start": {1}, "deadline-search": {3, 4, 5}}),
+        "b": _report(
+            1, 0.03, (0.12, 0.2), {"warm-start": {1}, "deadline-search": {3, 4, 5, 7}}, entry=2.5
+        ),
         "a": _report(
             0,
             0.02,
             (0.15, 0.2),
             {"warm-start": {1, 4}, "deadline-search": {3, 4, 5, 7}},
             status="failed",
+            entry=2.13,
         ),
     }
     dirs = []
@@ -208,10 +213,19 @@ def test_seed_tables_reads_the_reports(tmp_path, monkeypatch, capsys):
     out = capsys.readouterr().out
     # sorted by seed, whatever the order of the folders
     assert out.index("| 0 | 1, 4 (of 8) | 3, 4, 5, 7 (of 8) |") < out.index(
-        "| 1 | 1 (of 8) | 3, 4, 5 (of 8) |"
+        "| 1 | 1 (of 8) | 3, 4, 5, 7 (of 8) |"
     )
-    # a stopped run shows its stop; ratios ≥ 5 for both baselines are bold
-    assert "| 0 | left Ω at 0.16 s | 0.02 | 0.15 / 0.2 | **7.50, 10.00** |" in out
-    assert "| 1 | 0.03 | 0.03 | 0.12 / 0.2 | 4.00, 6.67 |" in out
+    # a stopped run shows its stop; ratios ≥ 5 for both baselines are bold; the entry time
+    # says whether the pointwise promise held (at seed 1 it enters after T_p)
+    assert "| 0 | left Ω at 0.16 s | 0.02 | 0.15 / 0.2 | **7.50, 10.00** | 2.130 s |" in out
+    assert "| 1 | 0.03 | 0.03 | 0.12 / 0.2 | 4.00, 6.67 | 2.500 s |" in out
     assert "deadline-search: claim 1 at 0, " in out
-    assert "claim 7 at 1, claim 8 at 0 of 2 seeds; claims 3, 4, 5 and 7 together at 1" in out
+    assert "claim 7 at 2, claim 8 at 0 of 2 seeds; claims 3, 4, 5 and 7 together at 2" in out
+    assert "deadline-search: claims 3 and 7 and the pointwise promise together at 1 of 2" in out
+    # another protocol's columns (no baselines ran under it here), and one not in the reports
+    assert _main("seed_tables.py")(["--protocol", "warm-start", *dirs]) == 0
+    out = capsys.readouterr().out
+    assert "| 1 | 0.03 | 0.03 | — / — | — | 2.500 s |" in out
+    assert "warm-start: claims 3 and 7 and the pointwise promise together at 0 of 2" in out
+    with pytest.raises(SystemExit, match="'model-based' is not in the reports"):
+        _main("seed_tables.py")(["--protocol", "model-based", *dirs])
