@@ -285,7 +285,8 @@ PROTOCOLS: dict[str, Protocol] = {
         "model fitted to measured windows (integral form, known g, no f), the critic's policy "
         "optimised on it for the deadline (the game's cost plus "
         f"{MODEL_BASED_DEADLINE_WEIGHT:g} ∫_{{T_p}}^{{T_p+2}} log(1 + ‖x‖²/r_x²) dt) over 64 "
-        "random starts with random attacks and disturbances within ā, d̄, two rounds of fit → "
+        "training draws (the run's start and 63 random starts, each with a random attack and "
+        "disturbance within ā, d̄; nominal_start), two rounds of fit → "
         "optimise → closed-loop experiments on the plant; on the basis quadratic + ‖x‖ + "
         "‖x‖^1.5 + the cones of the sliding variables v_i + c q_i, c from the deadline "
         "(examples/model-based.toml). The found policy acts for the whole run while the "
@@ -294,7 +295,11 @@ PROTOCOLS: dict[str, Protocol] = {
         {
             "warm_start": {"kind": "none"},
             "policy_iterations": 0,
-            "search": {"kind": "model-based", "deadline_weight": MODEL_BASED_DEADLINE_WEIGHT},
+            "search": {
+                "kind": "model-based",
+                "deadline_weight": MODEL_BASED_DEADLINE_WEIGHT,
+                "nominal_start": True,
+            },
             # under the stiffer found policy 600 windows gave σ_min = 0.028 < σ_req = 0.03
             "bank": {"windows": MODEL_BASED_BANK_WINDOWS},
         },
