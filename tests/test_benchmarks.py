@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SMALL = {
     "bench_critic_step.py": ["--steps", "20", "--repeat", "1"],
     "bench_external_step.py": ["--steps", "20", "--repeat", "1"],
+    "bench_model_based.py": ["--starts", "2", "3", "--repeat", "1", "--tail", "0.1"],
     "bench_simulate.py": ["--repeat", "1", "--numpy-seconds", "0.02"],
     "bench_search.py": ["--repeat", "1"],
     "bench_replay.py": ["--repeat", "1"],
