@@ -40,7 +40,8 @@ lane of the batch is done. :func:`batchable_prox_step` is :func:`prox_step` with
 * takes the replay stack, the same in every lane of a data-bank sweep, as one matrix with
   the upper triangles of its rows' outer products, so residuals, gradients and (packed,
   symmetric) Hessians are matrix products over the batch. One problem is solved the same
-  way: its rows but the last are the "stack";
+  way, its rows but the last the "stack", except that its Hessian is ``Ωᵀ diag(c) Ω``
+  without the packed products (building them cost more than they saved for one lane);
 * evaluates half-integer powers of the loss with ``sqrt`` (a float64 ``pow`` is a scalar
   library call; :func:`loss_terms` with ``fast=True``).
 
@@ -189,7 +190,7 @@ class _Lanes(NamedTuple):
 
 
 def _lane_algebra(
-    lanes: _Lanes, shared: tuple[Any, Any] | None
+    lanes: _Lanes, shared: tuple[Any, Any | None] | None
 ) -> tuple[Callable[[Any], Any], Callable[[Any], Any], Callable[[Any], Any]]:
     """``e(w)``, ``Ωᵀv`` and ``Ωᵀ diag(c) Ω`` for every lane.
 
@@ -197,7 +198,7 @@ def _lane_algebra(
     and the upper triangles of their outer products ``P_i = ω_i ω_iᵀ``, ``(k, N(N+1)/2)``;
     the lanes then differ only by the online row, and the three operations are matrix
     products over the whole batch (``(B, k) @ (k, N(N+1)/2)`` for the Hessians) instead
-    of B small products.
+    of B small products. ``P = None`` (one lane): the Hessian is ``Ω_sᵀ diag(c) Ω_s``.
     """
     if shared is None:
         om = lanes.omega
@@ -222,7 +223,10 @@ def _lane_algebra(
         return v[:, :-1] @ stack + v[:, -1:] * row
 
     def gram(c: Any) -> Any:
-        head = (c[:, :-1] @ outer)[:, packed]  # the Gram matrix is symmetric: half the work
+        if outer is None:  # one lane: the stack's Gram matrix directly
+            head = jnp.einsum("kn,bk,km->bnm", stack, c[:, :-1], stack)
+        else:  # the Gram matrix is symmetric: half the work
+            head = (c[:, :-1] @ outer)[:, packed]
         return head + c[:, -1, None, None] * row[:, :, None] * row[:, None, :]
 
     return resid, transpose, gram
@@ -378,8 +382,14 @@ def batched_prox_step(
     """
     shared = None
     if stack is not None:
-        upper = np.triu_indices(stack.shape[1])
-        shared = (stack, stack[:, upper[0]] * stack[:, upper[1]])
+        # a batch: the rows' packed outer products once, then one product over the batch per
+        # Hessian; one problem (the controller's step): Ωᵀ diag(c) Ω directly, which costs
+        # less than building the packed products at every call (docs/results.md)
+        outer = None
+        if weights.shape[0] > 1:
+            upper = np.triu_indices(stack.shape[1])
+            outer = stack[:, upper[0]] * stack[:, upper[1]]
+        shared = (stack, outer)
     lanes = _Lanes(weights, omega, target, mask.astype(weights.dtype), 1.0 / step)
     size = weights.shape[0]
     state = (weights, jnp.zeros(size, dtype=jnp.int32), jnp.zeros(size, dtype=bool))
