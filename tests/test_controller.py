@@ -10,10 +10,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from ptirl import BUILTIN
 from ptirl.basis import PolynomialBasis
+from ptirl.experiments.run import prepare_scenario
 from ptirl.game import Game
 from ptirl.learner import FixedTimeCritic, IRLController
+from ptirl.learner.critic import CriticLaw
+from ptirl.learner.prox import batched_prox_step
 from ptirl.plants import TwoLinkManipulator
+from ptirl.simulate import simulate
 
 
 def _ctrl(**kw) -> IRLController:
@@ -149,3 +154,70 @@ def test_the_flat_step_is_the_step_and_its_state_comes_back() -> None:
     for a, b in zip(jax.tree.leaves(back.stack), jax.tree.leaves(state.stack), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # the stack, unchanged
     assert not np.allclose(np.asarray(later.weights), np.asarray(state.weights))  # learning
+
+    # the compiled-in stack is the flat step's own: donating the state it came from, or the
+    # state flat.state gave back, before the step first runs leaves the step working
+    t, x = jnp.asarray(0.02), np.asarray(X)
+    want = np.asarray(frozen.step(state, t, x)[1].u)
+    fresh = frozen.flat_step(state)
+    donated = frozen.compiled_step(donate=True)
+    donated(fresh.state(fresh.z0), t, x)
+    donated(state, t, x)
+    z, u = fresh.step(fresh.z0, t, x)
+    assert np.all(np.isfinite(np.asarray(z)))
+    np.testing.assert_allclose(np.asarray(u), want, rtol=1e-12)
+
+
+@dataclasses.dataclass(frozen=True)
+class _PackedHessians(CriticLaw):
+    """``inner``'s law, each step solved as lane 0 of a batch of two copies: the batched
+    solver's Hessians from the stack's packed outer products, where one problem forms
+    ``Ωᵀ diag(c) Ω`` directly."""
+
+    inner: CriticLaw
+    name: str = "packed"
+
+    @property
+    def gain(self) -> float:  # type: ignore[override]
+        return self.inner.gain
+
+    @property
+    def exponents(self) -> tuple[float, ...]:
+        return self.inner.exponents
+
+    def step(self, weights, omega, target, mask, dt, *, stack=None):
+        two = [jnp.stack([a, a]) for a in (weights, omega, target, mask)]
+        step = jnp.full(2, self.gain * dt)
+        return batched_prox_step(*two, step, self.exponents, stack=stack)[0]
+
+
+@pytest.mark.slow
+def test_the_paper_run_is_the_same_with_either_form_of_the_critic_hessian() -> None:
+    """The paper's closed loop (T_p = 2.2 s, N = 10, k = 200, its attack, 12,001 samples,
+    recording into the stack): the critic's step with its Hessians formed directly (one
+    problem, as the controller solves it) and from packed outer products (the batched
+    solver): states, inputs and weights the same to 1e-9 (issue 24: the implicit step
+    stays as accurate as it was)."""
+    sc = BUILTIN["paper-tp2.2"]
+    prep = prepare_scenario(sc)
+    runs = []
+    for ctrl in (
+        prep.controller,
+        dataclasses.replace(prep.controller, critic=_PackedHessians(prep.controller.critic)),
+    ):
+        _, traj = simulate(
+            prep.plant,
+            ctrl,
+            sc.simulation.x0,
+            ctrl.init(jnp.asarray(prep.weights), prep.stack),
+            attack=prep.attack,
+            disturbance=prep.disturbance,
+            t_final=sc.simulation.horizon,
+        )
+        runs.append(traj)
+    direct, packed = runs
+    assert len(direct.t) == 12_001
+    assert not np.array_equal(direct.weights, packed.weights)  # two computations, not one
+    for name in ("x", "u", "weights"):
+        a, b = getattr(direct, name), getattr(packed, name)
+        assert np.max(np.abs(a - b)) <= 1e-9 * (1.0 + np.max(np.abs(b))), name

@@ -229,15 +229,22 @@ class IRLController:
         out: the state is 14 arrays, and their handling alone cost more than the step's own
         compute (``benchmarks/bench_external_step.py``, docs/results.md); one vector in, one
         vector and the applied input out, remove that part. The integer and boolean parts
-        of the state (sample counters, the stack's filled flags) travel as exact float64
-        values. A controller that records nothing (``recording = "none"``) never changes its
-        replay stack and the stack's σ_min and cond: they are compiled into the step as
-        constants of ``state`` and left out of ``z`` (at the paper's sizes 1,096 numbers
-        instead of 3,498), as a compiled loop keeps them out of its iterations. ``g``,
-        ``k``: the maps at ``x`` as numbers, or both left out (:meth:`step`).
+        of the state (sample counters and, for a recording controller, the stack's filled
+        flags) travel as exact float64 values. A controller that records nothing
+        (``recording = "none"``) never changes its replay stack and the stack's σ_min and
+        cond: they are compiled into the step as constants (copies of ``state``'s) and left
+        out of ``z`` (at the paper's sizes 1,096 numbers instead of 3,498), as a compiled
+        loop keeps them out of its iterations. A ``z`` therefore belongs to the
+        :class:`FlatStep` that made it: one from another state's ``flat_step`` would run
+        with this one's stack. ``flat.state(z)`` returns fresh arrays (donating them
+        elsewhere is safe). ``g``, ``k``: the maps at ``x`` as numbers, or both left out
+        (:meth:`step`).
         """
         fixed = (
-            {"stack": state.stack, "sigma_min": state.sigma_min, "cond": state.cond}
+            jax.tree.map(
+                jnp.copy,
+                {"stack": state.stack, "sigma_min": state.sigma_min, "cond": state.cond},
+            )
             if self.recording == "none"
             else {}
         )
@@ -251,7 +258,10 @@ class IRLController:
             new, out = self.step(whole(z), t, x, *maps)
             return ravel_pytree(new._replace(**gaps))[0], out.u
 
-        return FlatStep(z0=z0, step=jax.jit(flat), state=whole)
+        def state_of(z: jnp.ndarray) -> ControllerState:
+            return jax.tree.map(jnp.copy, whole(jnp.asarray(z, dtype=jnp.float64)))
+
+        return FlatStep(z0=z0, step=jax.jit(flat), state=state_of)
 
     def step(
         self,
