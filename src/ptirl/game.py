@@ -252,17 +252,20 @@ def _last_axis(name: str, v: jax.Array, size: int) -> None:
 UNROLLED_SOLVE_ORDER = 8
 
 
+@jax.jit
 def spd_solve(M: ArrayLike, b: ArrayLike) -> jax.Array:
     """``M⁻¹ b`` along the last axis of ``b`` (leading axes broadcast) for a symmetric
     positive-definite ``M`` (m, m), as :func:`saddle_policies` solves with ``T`` and ``S``.
+    ``M`` is not checked: :class:`Game` checks its ``T`` and ``S``; written out, an
+    indefinite ``M`` gives NaN and only the lower triangle is read.
 
     Up to ``m = UNROLLED_SOLVE_ORDER`` the Cholesky factorisation and the two triangular
     solves are written out as elementwise operations, which XLA fuses into the caller's
     kernels; above it, ``jnp.linalg.solve``. LAPACK's factorisation is a library call with
     its pivoting loops on every evaluation: inside a compiled loop over constant ``T`` and
     ``S`` XLA hoists it, but one compiled controller step called from Python paid it at
-    every sample (most of the step's policy part; docs/results.md, "Any plant you can
-    measure"). The result agrees with LAPACK's to rounding (tests/test_game.py).
+    every sample (most of the step's policy part; docs/results.md, "Performance", "The step
+    from a Python loop"). The result agrees with LAPACK's to rounding (tests/test_game.py).
     """
     M, b = _as64(M), _as64(b)
     m = M.shape[-1]
