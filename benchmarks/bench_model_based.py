@@ -7,9 +7,10 @@ The scenario is the paper study's ``model-based`` protocol at ``--deadline`` (2.
 T_p + 2 s (1050 steps at 2.2 s, 3000 at 10 s), the mean over the training draws of the
 game's cost and the deadline term. The protocol runs ``rounds × iterations`` (2 × 300) such
 evaluations on the model, which is most of its wall time; ``protocol_estimate_s`` is that
-product. ``--starts`` times it for several numbers of draws (64 is the protocol's): if the
-time grows in proportion, the draws already fill the machine and batching more work per
-evaluation would not be faster. The forward pass alone (the objective's value) is timed at
+product at the protocol's own number of draws (reported when ``--starts`` includes it).
+``--starts`` times it for several numbers of draws (64 is the protocol's): if the time grows
+in proportion, the draws already fill the machine and batching more work per evaluation
+would not be faster. The forward pass alone (the objective's value) is timed at
 the first size. Medians of ``--repeat`` calls after the first (compiling) one.
 
     python benchmarks/bench_model_based.py [--deadline 2.2] [--starts 64 256] [--repeat 3]
@@ -122,6 +123,7 @@ def main() -> None:
             report[f"value_only_s_{starts}"] = median_seconds(
                 lambda f=value: f(w).block_until_ready(), args.repeat
             )
+        if starts == spec.starts:  # the protocol's own number of draws
             report["protocol_estimate_s"] = spec.rounds * spec.iterations * seconds
     first = args.starts[0]
     for starts in args.starts[1:]:

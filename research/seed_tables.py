@@ -42,6 +42,10 @@ def main(argv: list[str] | None = None) -> int:
         key=lambda r: r["settings"]["seed"],
     )
     protocols = list(reports[0]["claims_by_protocol"])
+    if args.protocol not in protocols:
+        raise SystemExit(
+            f"--protocol {args.protocol!r} is not in the reports ({', '.join(protocols)})"
+        )
 
     def nominal(r, protocol, method):
         for row in r["runs"]:
@@ -73,8 +77,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {r['settings']['seed']} | " + " | ".join(cells) + " |")
     print()
     chosen = args.protocol
-    if chosen not in protocols:
-        raise SystemExit(f"--protocol {chosen!r} is not in the reports ({', '.join(protocols)})")
     print(
         "| seed | "
         + " | ".join(f"PT-IRL `{p}`" for p in protocols)
@@ -92,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
             ratios = ", ".join(f"{x:.2f}" for x in rs)
             if min(rs) >= 5.0:
                 ratios = f"**{ratios}**"
-        entry = "—" if pt is None or pt["entry_time"] is None else f"{pt['entry_time']:.3f} s"
+        entry = "—" if pt is None or pt.get("entry_time") is None else f"{pt['entry_time']:.3f} s"
         print(
             f"| {r['settings']['seed']} | "
             + " | ".join(cells)
@@ -118,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in reports:
         passed = {c["id"]: bool(c["pass"]) for c in r["claims_by_protocol"][chosen]}
         pt = nominal(r, chosen, "pt-irl")
-        inside = pt is not None and pt["entry_time"] is not None and pt["entry_time"] <= 2.2
+        inside = pt is not None and pt.get("entry_time") is not None and pt["entry_time"] <= 2.2
         met += passed.get(3, False) and passed.get(7, False) and inside
     print(
         f"{chosen}: claims 3 and 7 and the pointwise promise together at {met} of "
