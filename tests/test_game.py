@@ -401,9 +401,10 @@ def test_spd_solve_matches_scipy_for_written_out_and_library_orders(m: int) -> N
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-14 * scale)
         jitted = np.asarray(jax.jit(spd_solve)(A, b[0, 0]))
         np.testing.assert_allclose(jitted, want[0], rtol=0, atol=1e-14 * scale)
-    # written out, the solve is elementwise arithmetic: no LAPACK call left to run per step
+    # written out, the solve is elementwise arithmetic: no library call (LAPACK on a CPU,
+    # cuSOLVER on a GPU) left to run per step
     program = spd_solve.lower(A, b).as_text()
-    assert ("custom_call @lapack" in program) == (m > UNROLLED_SOLVE_ORDER)
+    assert ("stablehlo.custom_call" in program) == (m > UNROLLED_SOLVE_ORDER)
     with pytest.raises(ValueError, match="spd_solve needs M"):
         spd_solve(np.eye(m), np.zeros(m + 1))
 

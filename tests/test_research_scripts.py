@@ -229,3 +229,14 @@ def test_seed_tables_reads_the_reports(tmp_path, monkeypatch, capsys):
     assert "warm-start: claims 3 and 7 and the pointwise promise together at 0 of 2" in out
     with pytest.raises(SystemExit, match="'model-based' is not in the reports"):
         _main("seed_tables.py")(["--protocol", "model-based", *dirs])
+    assert capsys.readouterr().out == ""  # refused before any table
+    # a report from before entry times were recorded: no entry, so not the promise (seed 0
+    # met it above)
+    old = reports["a"]
+    for row in old["runs"]:
+        row.pop("entry_time")
+    (tmp_path / "a" / "report.json").write_text(json.dumps(old), encoding="utf-8")
+    assert _main("seed_tables.py")(dirs) == 0
+    out = capsys.readouterr().out
+    assert "| 0 | left Ω at 0.16 s | 0.02 | 0.15 / 0.2 | **7.50, 10.00** | — |" in out
+    assert "deadline-search: claims 3 and 7 and the pointwise promise together at 0 of 2" in out

@@ -8,8 +8,9 @@ step of its gradient flow ``Ẇ = −α ∇L(W)``, the proximal step
 with ``L(W) = Σ_j mask_j Σ_q |ω_jᵀW + c_j|^{q+1}/(q+1)``: a strongly convex problem, solved
 by damped Newton iterations. :func:`prox_step` solves one problem and
 :func:`batched_prox_step` a batch of them (leading lane axis); both run the same code
-(:func:`_newton_lanes`; one problem is a batch of one), so a lane of a batch goes through
-the iterates its problem goes through alone, up to the rounding of the batched products.
+(:func:`_newton_lanes`; one problem is a batch of one, whose Hessian is formed directly
+instead of from packed products), so a lane of a batch goes through the iterates its
+problem goes through alone, up to the rounding of the batched products.
 
 The line search. Along the Newton direction ``d`` the objective ``φ(t) = L(W − t d) +
 ‖W − t d − W⁻‖²/(2αh)`` is convex, so its descent rate ``s(t) = −φ'(t)`` falls with ``t``.
@@ -198,7 +199,8 @@ def _lane_algebra(
     and the upper triangles of their outer products ``P_i = ω_i ω_iᵀ``, ``(k, N(N+1)/2)``;
     the lanes then differ only by the online row, and the three operations are matrix
     products over the whole batch (``(B, k) @ (k, N(N+1)/2)`` for the Hessians) instead
-    of B small products. ``P = None`` (one lane): the Hessian is ``Ω_sᵀ diag(c) Ω_s``.
+    of B small products. ``P = None`` (one lane): the stack's part of the Hessian is
+    ``Ω_sᵀ diag(c) Ω_s``, the online row's term added as with ``P``.
     """
     if shared is None:
         om = lanes.omega
@@ -235,7 +237,7 @@ def _lane_algebra(
 def _newton_lanes(
     state: tuple[Any, Any, Any],
     lanes: _Lanes,
-    shared: tuple[Any, Any] | None,
+    shared: tuple[Any, Any | None] | None,
     exponents: tuple[float, ...],
     *,
     max_iter: int,
@@ -400,7 +402,7 @@ def batched_prox_step(
 def _halving(
     state: tuple[Any, Any, Any],
     lanes: _Lanes,
-    shared: tuple[Any, Any] | None,
+    shared: tuple[Any, Any | None] | None,
     exponents: tuple[float, ...],
     **kw: Any,
 ) -> tuple[Any, Any, Any]:
