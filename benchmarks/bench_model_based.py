@@ -42,7 +42,7 @@ from ptirl.plants.learned import LearnedPlant
 from ptirl.studies.paper import scenario_for
 
 sys.path.insert(0, str(Path(__file__).parent))
-from paper_controller import machine, median_seconds, pin, report_out
+from paper_controller import machine, median_seconds, parse_pinned, report_out
 
 
 def main() -> None:
@@ -51,11 +51,8 @@ def main() -> None:
     ap.add_argument("--starts", type=int, nargs="+", default=[64, 256])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--tail", type=float, default=None, help="T_p + tail ends the objective")
-    ap.add_argument("--pin", type=int, default=None, metavar="CPU")
     ap.add_argument("--json", type=Path, default=None)
-    args = ap.parse_args()
-    if args.pin is not None:
-        pin(args.pin)
+    args = parse_pinned(ap)
 
     sc = scenario_for(args.deadline, "model-based")
     built = build.build_scenario(sc)

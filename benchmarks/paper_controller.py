@@ -100,6 +100,12 @@ def step_arguments(doc: str, steps: int) -> argparse.Namespace:
     ap.add_argument("--steps", type=int, default=steps)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", type=Path, default=None)
+    return parse_pinned(ap)
+
+
+def parse_pinned(ap: argparse.ArgumentParser) -> argparse.Namespace:
+    """``ap`` with ``--pin CPU`` added, parsed; with ``--pin`` the process runs on that CPU
+    from here on (:func:`pin`)."""
     ap.add_argument(
         "--pin",
         type=int,
