@@ -14,7 +14,11 @@ states (a closed-loop trajectory of the plant, recorded first):
   the caller in NumPy (as a MuJoCo or hardware loop has them);
 * ``donated``: that loop with ``compiled_step(donate=True)`` (the state's buffers reused);
 * ``flat``: :meth:`ptirl.IRLController.flat_step`, the state as one vector in and out, g
-  and k as numbers.
+  and k as numbers;
+* ``flat, 1 kHz``: that loop paced at one sample a millisecond (it sleeps until each
+  sample's time, as a hardware loop does), only the steps timed: the mean and the 99th
+  percentile of a sample's step. Between samples the core idles and the runtime's threads
+  sleep, so a paced step costs more than one in a loop of back-to-back calls.
 
 ``loop − scan`` is the price of driving the step from Python (dispatch, transfers); an
 empty compiled call with the controller's state in and out (a pytree of 14 arrays), and one
@@ -22,15 +26,22 @@ with the state as one flat array, show how much of it is the call itself. The
 paths give the same inputs (checked). Medians of ``--repeat``; compare numbers of one
 invocation (these machines are shared and noisy).
 
-    python benchmarks/bench_external_step.py [--steps 2000] [--repeat 3] [--pin CPU] [--json FILE]
+    python benchmarks/bench_external_step.py [--steps 2000] [--repeat 3] [--pin CPU]
+        [--dispatch inline|async] [--json FILE]
 
 ``--pin CPU`` runs the process on one CPU, as a hardware loop is run; on this 2-core machine
-that halves the loops' times (docs/results.md).
+that halves the loops' times (docs/results.md). ``--dispatch`` is how JAX's CPU runtime runs
+a call: ``inline`` (the default here, and what a loop driven from Python should use) runs it
+in the calling thread (``jax_cpu_enable_async_dispatch = False``, set before the first
+computation); ``async`` is JAX's default, which hands every call to a worker thread and
+wakes the caller when it is done.
 """
 
 from __future__ import annotations
 
+import statistics
 import sys
+import time
 from pathlib import Path
 
 import jax
@@ -38,11 +49,22 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from paper_controller import machine, median_seconds, paper_controller, report_out, step_arguments
+from paper_controller import (
+    machine,
+    median_seconds,
+    paper_controller,
+    parse_pinned,
+    report_out,
+    step_parser,
+)
 
 
 def main() -> None:
-    args = step_arguments(__doc__ or "", 2000)
+    ap = step_parser(__doc__ or "", 2000)
+    ap.add_argument("--dispatch", choices=("inline", "async"), default="inline")
+    args = parse_pinned(ap)
+    # read when JAX's CPU client is made, at the first computation: so before any
+    jax.config.update("jax_cpu_enable_async_dispatch", args.dispatch == "async")
 
     paper = paper_controller()
     sc, plant, ctrl = paper.scenario, paper.plant, paper.controller
@@ -91,6 +113,23 @@ def main() -> None:
             us[i] = np.asarray(u)
         return us
 
+    def paced_loop(period: float = 1e-3) -> np.ndarray:
+        """The flat loop at one sample per ``period``, as a hardware loop runs: it sleeps
+        until each sample's time, and only the step (input back) is timed [s per sample]."""
+        z, took = flat.z0, np.empty(n)
+        due = time.perf_counter()
+        for i in range(n):
+            due += period
+            while time.perf_counter() < due - 2e-4:
+                time.sleep(1e-4)
+            while time.perf_counter() < due:  # the last 0.2 ms spun, for a punctual start
+                pass
+            start = time.perf_counter()
+            z, u = flat.step(z, ts[i], xs[i], gs[i], ks[i])
+            np.asarray(u)
+            took[i] = time.perf_counter() - start
+        return took
+
     paths = {"loop": (True, False), "numbers": (False, False), "donated": (False, True)}
     per = {"scan": t_scan / n * 1e6}
     # where the loop's time goes: a compiled call that computes nothing, with the
@@ -111,8 +150,12 @@ def main() -> None:
         per[name] = median_seconds(lambda: loop(with_maps, donate), args.repeat) / n * 1e6  # noqa: B023
     np.testing.assert_allclose(flat_loop(), u_scan, rtol=1e-9, atol=1e-12)  # and compile
     per["flat"] = median_seconds(flat_loop, args.repeat) / n * 1e6
+    paced = [paced_loop() * 1e6 for _ in range(args.repeat)]
+    per["paced"] = statistics.median(float(np.mean(p)) for p in paced)
+    per["paced_p99"] = statistics.median(float(np.percentile(p, 99)) for p in paced)
     report = {
         **machine(),
+        "dispatch": args.dispatch,
         "steps": n,
         "basis_size": ctrl.basis.size,
         "stack_size": sc.design.stack_size,
@@ -122,6 +165,8 @@ def main() -> None:
         "loop_numbers_donated_us_per_step": per["donated"],
         "loop_flat_us_per_step": per["flat"],
         "flat_over_scan": per["flat"] / per["scan"],
+        "loop_flat_1khz_us_per_step": per["paced"],
+        "loop_flat_1khz_p99_us": per["paced_p99"],
         "python_overhead_us": per["loop"] - per["scan"],
         "python_overhead_numbers_us": per["numbers"] - per["scan"],
         "python_overhead_donated_us": per["donated"] - per["scan"],

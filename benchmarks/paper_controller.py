@@ -96,11 +96,17 @@ def median_seconds(fn: Callable[[], Any], repeat: int) -> float:
 def step_arguments(doc: str, steps: int) -> argparse.Namespace:
     """``--steps`` (default ``steps``), ``--repeat`` (3), ``--json FILE`` and ``--pin CPU``,
     parsed; with ``--pin`` the process runs on that CPU from here on (:func:`pin`)."""
+    return parse_pinned(step_parser(doc, steps))
+
+
+def step_parser(doc: str, steps: int) -> argparse.ArgumentParser:
+    """The parser of :func:`step_arguments` before ``--pin``, for a benchmark that adds its
+    own options (then :func:`parse_pinned`)."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--steps", type=int, default=steps)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", type=Path, default=None)
-    return parse_pinned(ap)
+    return ap
 
 
 def parse_pinned(ap: argparse.ArgumentParser) -> argparse.Namespace:

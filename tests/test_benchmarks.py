@@ -34,17 +34,29 @@ SMALL = {
 }
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("script", sorted(SMALL))
-def test_the_benchmark_runs_and_writes_its_numbers(script: str, tmp_path: Path) -> None:
+def _run(script: str, args: list[str], tmp_path: Path) -> dict:
     out = tmp_path / "out.json"
     done = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / script), *SMALL[script], "--json", str(out)],
+        [sys.executable, str(ROOT / "benchmarks" / script), *args, "--json", str(out)],
         capture_output=True,
         text=True,
         timeout=600,
         cwd=tmp_path,
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    numbers = json.loads(out.read_text(encoding="utf-8"))
+    return json.loads(out.read_text(encoding="utf-8"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script", sorted(SMALL))
+def test_the_benchmark_runs_and_writes_its_numbers(script: str, tmp_path: Path) -> None:
+    numbers = _run(script, SMALL[script], tmp_path)
     assert numbers  # the benchmark wrote what it measured
+
+
+@pytest.mark.slow
+def test_the_external_step_benchmark_runs_with_jaxs_default_dispatch(tmp_path: Path) -> None:
+    # inline (the default, above) and async runs give the same inputs (the script checks)
+    script = "bench_external_step.py"
+    numbers = _run(script, [*SMALL[script], "--dispatch", "async"], tmp_path)
+    assert numbers["dispatch"] == "async"

@@ -88,6 +88,8 @@ signals = jax.jit(lambda t: prep.attack(t) + prep.disturbance(t))  # a + d, both
 z = flat.z0
 n = round(scenario.simulation.horizon / dt)
 xs = np.empty((n + 1, 4))
+g0 = plant.host_input_map(x0)
+jax.block_until_ready((flat.step(z, 0.0, x0, g0, g0), signals(0.0)))  # compiled, not timed
 t0 = time.perf_counter()
 for j in range(n):
     t = j * dt
