@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 from pathlib import Path
@@ -32,7 +31,7 @@ from ptirl.experiments.scenario import FiniteDifferenceSpec
 from ptirl.learner.search import central_difference
 
 sys.path.insert(0, str(Path(__file__).parent))
-from paper_controller import median_seconds
+from paper_controller import machine, median_seconds
 
 
 def main() -> None:
@@ -79,8 +78,7 @@ def main() -> None:
 
     loops = (2 * basis.size + 1) * len(x0s)
     out = {
-        "machine": platform.processor() or platform.machine(),
-        "cpus": jax.local_device_count(),
+        **machine(),
         "backend": jax.default_backend(),
         "closed_loops_per_gradient": loops,
         "steps_per_closed_loop": round(horizon / dt),

@@ -76,7 +76,6 @@ def main() -> None:
 
     report = {
         **machine(),
-        "cpus": jax.local_device_count(),
         "steps": n_steps + 1,
         "basis_size": ctrl.basis.size,
         "stack_size": sc.design.stack_size,
