@@ -20,7 +20,15 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     )
 
 
+#: Files whose tests take longest together (minutes: ``pytest --all --durations=25``), run
+#: first, so that with one worker per CPU (pytest-xdist, ``--dist loadfile``) the rest runs
+#: beside them instead of after them. The order changes when a test runs, never its result.
+LONGEST_FIRST = ("tests/test_reproduce.py",)
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::")[0], len(rank)))  # stable
     if config.getoption("--all") or config.option.markexpr:
         return
     slow = [item for item in items if item.get_closest_marker("slow") is not None]
