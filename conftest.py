@@ -21,8 +21,9 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 
 #: Files whose tests take longest together (minutes: ``pytest --all --durations=25``), run
-#: first, so that with one worker per CPU (pytest-xdist, ``--dist loadfile``) the rest runs
-#: beside them instead of after them. The order changes when a test runs, never its result.
+#: first, so that with one worker per core (pytest-xdist, ``--dist loadfile
+#: --no-loadscope-reorder``: files handed out in this order) the rest runs beside them
+#: instead of after them. The order changes when a test runs, never its result.
 LONGEST_FIRST = ("tests/test_reproduce.py",)
 
 

@@ -15,10 +15,10 @@ states (a closed-loop trajectory of the plant, recorded first):
 * ``donated``: that loop with ``compiled_step(donate=True)`` (the state's buffers reused);
 * ``flat``: :meth:`ptirl.IRLController.flat_step`, the state as one vector in and out, g
   and k as numbers;
-* ``flat, 1 kHz``: that loop paced at one sample a millisecond (it sleeps until each
-  sample's time, as a hardware loop does), only the steps timed: the mean and the 99th
-  percentile of a sample's step. Between samples the core idles and the runtime's threads
-  sleep, so a paced step costs more than one in a loop of back-to-back calls.
+* ``flat, 1 kHz``: that loop paced at one sample a millisecond, as a hardware loop runs
+  (it sleeps until 0.2 ms before each sample's time and spins the rest; a sample that
+  overran starts the next period from its end), only the steps timed: the mean and the
+  99th percentile of a sample's step.
 
 ``loop − scan`` is the price of driving the step from Python (dispatch, transfers); an
 empty compiled call with the controller's state in and out (a pytree of 14 arrays), and one
@@ -29,9 +29,8 @@ invocation (these machines are shared and noisy).
     python benchmarks/bench_external_step.py [--steps 2000] [--repeat 3] [--pin CPU]
         [--dispatch inline|async] [--json FILE]
 
-``--pin CPU`` runs the process on one CPU, as a hardware loop is run; on this 2-core machine
-that halves the loops' times (docs/results.md). ``--dispatch`` is how JAX's CPU runtime runs
-a call: ``inline`` (the default here, and what a loop driven from Python should use) runs it
+``--pin CPU`` runs the process on one CPU, as a hardware loop is run (docs/results.md has
+both). ``--dispatch`` is how JAX's CPU runtime runs a call: ``inline`` (the default here)
 in the calling thread (``jax_cpu_enable_async_dispatch = False``, set before the first
 computation); ``async`` is JAX's default, which hands every call to a worker thread and
 wakes the caller when it is done.
@@ -48,6 +47,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ptirl.learner import FlatStep
+
 sys.path.insert(0, str(Path(__file__).parent))
 from paper_controller import (
     machine,
@@ -57,6 +58,42 @@ from paper_controller import (
     report_out,
     step_parser,
 )
+
+
+def paced_loop(flat: FlatStep, samples: tuple, period: float = 1e-3) -> tuple:
+    """The flat loop over ``samples = (ts, xs, gs, ks)`` at one sample per ``period`` [s], as
+    a hardware loop runs: it sleeps until 0.2 ms before each sample's time and spins the
+    rest; a sample that overran starts the next period from its end. Returns the inputs and
+    the time of each step (input back on the host) [s]."""
+    ts, xs, gs, ks = samples
+    z, us, took = flat.z0, np.empty((len(ts), gs.shape[-1])), np.empty(len(ts))
+    due = time.perf_counter()
+    for i in range(len(ts)):
+        due += period
+        while time.perf_counter() < due - 2e-4:
+            time.sleep(1e-4)
+        while time.perf_counter() < due:
+            pass
+        start = time.perf_counter()
+        z, u = flat.step(z, ts[i], xs[i], gs[i], ks[i])
+        us[i] = np.asarray(u)
+        end = time.perf_counter()
+        took[i], due = end - start, max(due, end)
+    return us, took
+
+
+def empty_call_us(carry: object, ts: np.ndarray, xs: np.ndarray, repeat: int) -> float:
+    """µs a call of a compiled function that computes nothing, ``carry`` in and out, from a
+    Python loop over the samples (median of ``repeat``, after compiling)."""
+    noop = jax.jit(lambda c, t, x: (c, x[:2]))
+
+    def calls() -> None:
+        for t, x in zip(ts, xs, strict=True):
+            _, u = noop(carry, t, x)
+            np.asarray(u)
+
+    calls()  # compile
+    return median_seconds(calls, repeat) / len(ts) * 1e6
 
 
 def main() -> None:
@@ -113,44 +150,23 @@ def main() -> None:
             us[i] = np.asarray(u)
         return us
 
-    def paced_loop(period: float = 1e-3) -> np.ndarray:
-        """The flat loop at one sample per ``period``, as a hardware loop runs: it sleeps
-        until each sample's time, and only the step (input back) is timed [s per sample]."""
-        z, took = flat.z0, np.empty(n)
-        due = time.perf_counter()
-        for i in range(n):
-            due += period
-            while time.perf_counter() < due - 2e-4:
-                time.sleep(1e-4)
-            while time.perf_counter() < due:  # the last 0.2 ms spun, for a punctual start
-                pass
-            start = time.perf_counter()
-            z, u = flat.step(z, ts[i], xs[i], gs[i], ks[i])
-            np.asarray(u)
-            took[i] = time.perf_counter() - start
-        return took
-
     paths = {"loop": (True, False), "numbers": (False, False), "donated": (False, True)}
     per = {"scan": t_scan / n * 1e6}
     # where the loop's time goes: a compiled call that computes nothing, with the
     # controller's state (its pytree of arrays) in and out, and with one flat array instead
-    for name, carry in (("dispatch_state", state0), ("dispatch_flat", flat.z0)):
-        noop = jax.jit(lambda c, t, x: (c, x[:2]))
-
-        def calls(noop=noop, carry=carry) -> None:
-            for i in range(n):
-                _, u = noop(carry, ts[i], xs[i])
-                np.asarray(u)
-
-        calls()  # compile
-        per[name] = median_seconds(calls, args.repeat) / n * 1e6
+    per["dispatch_state"] = empty_call_us(state0, ts, xs, args.repeat)
+    per["dispatch_flat"] = empty_call_us(flat.z0, ts, xs, args.repeat)
     for name, (with_maps, donate) in paths.items():
         u = loop(with_maps, donate)  # compile
         np.testing.assert_allclose(u, u_scan, rtol=1e-9, atol=1e-12)
         per[name] = median_seconds(lambda: loop(with_maps, donate), args.repeat) / n * 1e6  # noqa: B023
     np.testing.assert_allclose(flat_loop(), u_scan, rtol=1e-9, atol=1e-12)  # and compile
     per["flat"] = median_seconds(flat_loop, args.repeat) / n * 1e6
-    paced = [paced_loop() * 1e6 for _ in range(args.repeat)]
+    paced = []
+    for _ in range(args.repeat):
+        u, took = paced_loop(flat, (ts, xs, gs, ks))
+        np.testing.assert_allclose(u, u_scan, rtol=1e-9, atol=1e-12)
+        paced.append(took * 1e6)
     per["paced"] = statistics.median(float(np.mean(p)) for p in paced)
     per["paced_p99"] = statistics.median(float(np.percentile(p, 99)) for p in paced)
     report = {

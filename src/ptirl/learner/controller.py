@@ -243,11 +243,9 @@ class IRLController:
         JAX's CPU runtime hands every call to a worker thread by default and wakes the
         caller when it is done. A loop can have calls run in its own thread instead,
         ``jax.config.update("jax_cpu_enable_async_dispatch", False)`` before JAX's first
-        computation (the setting is read once, when the CPU client is made); whether that
-        is faster depends on the loop, and pinning the process to a core matters more
-        (``benchmarks/bench_external_step.py --dispatch``, docs/results.md, "The step from
-        a Python loop").
-        """
+        computation (the setting is read once, when the CPU client is made). Which is
+        faster depends on the loop: ``benchmarks/bench_external_step.py --dispatch``, and
+        docs/results.md, "The step from a Python loop"."""
         fixed = (
             jax.tree.map(
                 jnp.copy,
