@@ -245,7 +245,8 @@ class IRLController:
         ``jax.config.update("jax_cpu_enable_async_dispatch", False)`` before JAX's first
         computation (the setting is read once, when the CPU client is made). Which is
         faster depends on the loop: ``benchmarks/bench_external_step.py --dispatch``, and
-        docs/results.md, "The step from a Python loop"."""
+        docs/results.md, "The step from a Python loop".
+        """
         fixed = (
             jax.tree.map(
                 jnp.copy,
