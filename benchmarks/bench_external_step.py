@@ -60,20 +60,21 @@ from paper_controller import (
 )
 
 
-def paced_loop(flat: FlatStep, samples: tuple, period: float = 1e-3) -> tuple:
-    """The flat loop over ``samples = (ts, xs, gs, ks)`` at one sample per ``period`` [s], as
-    a hardware loop runs: it sleeps until 0.2 ms before each sample's time and spins the
-    rest; a sample that overran starts the next period from its end. Returns the inputs and
-    the time of each step (input back on the host) [s]."""
+def flat_loop(flat: FlatStep, samples: tuple, period: float | None = None) -> tuple:
+    """The flat loop over ``samples = (ts, xs, gs, ks)``: back to back, or at one sample per
+    ``period`` [s] as a hardware loop runs (it sleeps until 0.2 ms before each sample's time
+    and spins the rest; a sample that overran starts the next period from its end). Returns
+    the inputs and the time of each step (input back on the host) [s]."""
     ts, xs, gs, ks = samples
     z, us, took = flat.z0, np.empty((len(ts), gs.shape[-1])), np.empty(len(ts))
     due = time.perf_counter()
     for i in range(len(ts)):
-        due += period
-        while time.perf_counter() < due - 2e-4:
-            time.sleep(1e-4)
-        while time.perf_counter() < due:
-            pass
+        if period is not None:
+            due += period
+            while time.perf_counter() < due - 2e-4:
+                time.sleep(1e-4)
+            while time.perf_counter() < due:
+                pass
         start = time.perf_counter()
         z, u = flat.step(z, ts[i], xs[i], gs[i], ks[i])
         us[i] = np.asarray(u)
@@ -141,14 +142,7 @@ def main() -> None:
         return us
 
     flat = ctrl.flat_step(state0)
-
-    def flat_loop() -> np.ndarray:
-        z = flat.z0
-        us = np.empty((n, plant.n_input))
-        for i in range(n):
-            z, u = flat.step(z, ts[i], xs[i], gs[i], ks[i])
-            us[i] = np.asarray(u)
-        return us
+    samples = (ts, xs, gs, ks)
 
     paths = {"loop": (True, False), "numbers": (False, False), "donated": (False, True)}
     per = {"scan": t_scan / n * 1e6}
@@ -160,11 +154,12 @@ def main() -> None:
         u = loop(with_maps, donate)  # compile
         np.testing.assert_allclose(u, u_scan, rtol=1e-9, atol=1e-12)
         per[name] = median_seconds(lambda: loop(with_maps, donate), args.repeat) / n * 1e6  # noqa: B023
-    np.testing.assert_allclose(flat_loop(), u_scan, rtol=1e-9, atol=1e-12)  # and compile
-    per["flat"] = median_seconds(flat_loop, args.repeat) / n * 1e6
+    u, _ = flat_loop(flat, samples)  # and compile
+    np.testing.assert_allclose(u, u_scan, rtol=1e-9, atol=1e-12)
+    per["flat"] = median_seconds(lambda: flat_loop(flat, samples), args.repeat) / n * 1e6
     paced = []
     for _ in range(args.repeat):
-        u, took = paced_loop(flat, (ts, xs, gs, ks))
+        u, took = flat_loop(flat, samples, period=1e-3)
         np.testing.assert_allclose(u, u_scan, rtol=1e-9, atol=1e-12)
         paced.append(took * 1e6)
     per["paced"] = statistics.median(float(np.mean(p)) for p in paced)
