@@ -10,8 +10,10 @@ evaluations on the model, which is most of its wall time; ``protocol_estimate_s`
 product at the protocol's own number of draws (reported when ``--starts`` includes it).
 ``--starts`` times it for several numbers of draws (64 is the protocol's): if the time grows
 in proportion, the draws already fill the machine and batching more work per evaluation
-would not be faster. The forward pass alone (the objective's value) is timed at
-the first size. Medians of ``--repeat`` calls after the first (compiling) one.
+would not be faster. The forward pass alone (the objective's value) and the gradient
+with ``remat`` (the step recomputed in the backward pass instead of stored;
+``[learner.search] remat``) are timed at the first size. Medians of ``--repeat`` calls
+after the first (compiling) one.
 
     python benchmarks/bench_model_based.py [--deadline 2.2] [--starts 64 256] [--repeat 3]
         [--tail 2.0] [--pin CPU] [--json FILE]
@@ -83,7 +85,7 @@ def main() -> None:
     w = jnp.asarray(lqr_weights(model, basis, game))
     n_steps = round((args.deadline + tail) / spec.dt)
 
-    def objective(starts: int):
+    def objective(starts: int, remat: bool = False):
         draws = training_draws(
             spec.model_copy(update={"starts": starts}),
             plant.n_state,
@@ -102,6 +104,7 @@ def main() -> None:
             deadline=args.deadline,
             r_x=sc.simulation.r_x,
             deadline_weight=spec.deadline_weight,
+            remat=remat,
         )
 
     report: dict = {**machine(), "deadline": args.deadline, "steps": n_steps}
@@ -120,6 +123,12 @@ def main() -> None:
             report[f"value_only_s_{starts}"] = median_seconds(
                 lambda f=value: f(w).block_until_ready(), args.repeat
             )
+            remat = objective(starts, remat=True)  # the `remat` option, in the same run
+            remat(w)[1].block_until_ready()
+            report[f"value_and_grad_remat_s_{starts}"] = median_seconds(
+                lambda f=remat: f(w)[1].block_until_ready(), args.repeat
+            )
+            report["remat_speedup"] = seconds / report[f"value_and_grad_remat_s_{starts}"]
         if starts == spec.starts:  # the protocol's own number of draws
             report["protocol_estimate_s"] = spec.rounds * spec.iterations * seconds
     first = args.starts[0]

@@ -18,7 +18,7 @@ from ptirl.experiments.model_based import (
     deadline_share,
     minimise,
 )
-from ptirl.experiments.protocol import closed_loop_costs, sample_ball
+from ptirl.experiments.protocol import closed_loop_costs, sample_ball, signal_loop_program
 from ptirl.experiments.scenario import updated
 from ptirl.game import Game
 from ptirl.learner.model import fit_drift, integral_windows, window_residual
@@ -165,6 +165,39 @@ def test_deadline_objective_with_zero_signals_is_the_measured_cost_with_its_dead
         (float(measure(w + h * e)[0]) - float(measure(w - h * e)[0])) / (2 * h) for e in np.eye(3)
     ]
     np.testing.assert_allclose(np.asarray(grad), fd, rtol=1e-5)
+
+
+def test_remat_gives_the_same_objective_and_gradient_and_stores_less() -> None:
+    """``remat`` (jax.checkpoint of the loop's step) under non-zero attacks and disturbances:
+    the same value, the gradient to rounding, and the compiled gradient keeps fewer bytes
+    of intermediates (what the option is for)."""
+    plant, basis, game = _lq_problem()
+    rng = np.random.default_rng(2)
+    x0s = sample_ball(3, 2, 1.0, rng)
+    signals = SignalParams(
+        rng.uniform(0.2, 0.6, (3, 1, 2)),
+        np.ones((3, 1, 2)) * [1.0, 3.0],
+        rng.uniform(0.0, 6.0, (3, 1, 2)),
+        np.full(3, 0.3),
+    )
+    kw = dict(horizon=2.0, dt=0.01, deadline=1.0, r_x=0.1, deadline_weight=3.0)
+    w = jnp.array([2.0, 0.5, 2.0])
+    value, grad = deadline_objective(plant, basis, game, x0s, signals, signals, **kw)(w)
+    rvalue, rgrad = deadline_objective(plant, basis, game, x0s, signals, signals, remat=True, **kw)(
+        w
+    )
+    assert float(rvalue) == pytest.approx(float(value), rel=1e-14)
+    np.testing.assert_allclose(np.asarray(rgrad), np.asarray(grad), rtol=1e-12, atol=1e-14)
+    stored = []
+    for remat in (False, True):
+        _, loop = signal_loop_program(plant, basis, game, 2.0, 0.01, remat=remat)
+
+        def cost(w, loop=loop):
+            return loop(w, jnp.ones(2), lambda t: jnp.zeros(1), lambda t: jnp.zeros(1))[2]
+
+        compiled = jax.jit(jax.grad(cost)).lower(w).compile()
+        stored.append(compiled.memory_analysis().temp_size_in_bytes)
+    assert stored[1] < stored[0] / 2
 
 
 def test_adam_finds_the_minimum_of_a_quadratic() -> None:

@@ -241,6 +241,7 @@ def closed_loop(
     record: Callable[[Sample], Any] | None = None,
     monitor: Monitor | None = None,
     monitor0: Any = (),
+    remat: bool = False,
 ) -> LoopResult:
     """The sampled closed loop of ptirl, one ``lax.scan`` (traceable: jit, vmap, grad).
 
@@ -261,6 +262,12 @@ def closed_loop(
     ``record(sample) -> rec`` stacks one record per sample; ``monitor`` (instead of
     ``record``) also carries a state from ``monitor0`` and chooses the states carried on.
     Without either, nothing is recorded (``records = None``).
+
+    ``remat``: under reverse-mode differentiation, recompute each sample's forward pass
+    instead of storing its intermediates (``jax.checkpoint`` of the scan body). The values
+    are the same and the gradient agrees to rounding; on a gradient through a long loop it
+    trades stored intermediates for recomputation (docs/results.md, "The model-based
+    search's gradient"). No effect on programs that are not differentiated.
     """
     if record is not None and monitor is not None:
         raise ValueError("closed_loop takes record or monitor, not both")
@@ -299,6 +306,9 @@ def closed_loop(
         )
         t_carry = t_sum + dt if clock == "sum" else t_sum
         return (x_carry, t_carry, state_carry, m), rec
+
+    if remat:  # the scan already keeps its body's recomputation apart (JAX's advice)
+        body = jax.checkpoint(body, prevent_cse=False)
 
     index = (
         jnp.arange(n_samples)

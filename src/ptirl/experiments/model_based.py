@@ -126,12 +126,14 @@ def deadline_objective(
     deadline: float,
     r_x: float,
     deadline_weight: float,
+    remat: bool = False,
 ) -> Callable[[jax.Array], tuple[jax.Array, jax.Array]]:
     """``value_and_grad(W)`` of the mean over the draws ``(x0s[i], attacks[i],
     disturbances[i])`` of ``∫₀^H Q + U dt + β ∫_{T_p}^H log(1 + ‖x‖²/r_x²) dt`` (module
     docstring; the same deadline term as :func:`ptirl.experiments.protocol.closed_loop_costs`),
-    compiled."""
-    n_steps, loop = signal_loop_program(plant, basis, game, horizon, dt)
+    compiled. ``remat``: recompute the loop's steps in the gradient instead of storing them
+    (:func:`ptirl.simulate.closed_loop`)."""
+    n_steps, loop = signal_loop_program(plant, basis, game, horizon, dt, remat=remat)
     k0 = deadline_sample(deadline, dt)
     if k0 > n_steps:
         raise ValueError(f"horizon = {horizon:g} s ends before the deadline {deadline:g} s")
@@ -215,8 +217,8 @@ def optimise_policy(
     """Step 2 of the module docstring on ``plant`` (the learned model; with the real plant,
     the true-model ceiling of the same policy class, a reference that uses ``f``):
     :func:`minimise` of :func:`deadline_objective` over ``draws = (x0s, attacks,
-    disturbances)`` from ``w0``, with ``spec``'s horizon ``T_p + tail``, step, weight and
-    iterations."""
+    disturbances)`` from ``w0``, with ``spec``'s horizon ``T_p + tail``, step, weight,
+    iterations and ``remat``."""
     n_steps = round((deadline + spec.tail) / spec.dt)
     objective = deadline_objective(
         plant,
@@ -228,6 +230,7 @@ def optimise_policy(
         deadline=deadline,
         r_x=r_x,
         deadline_weight=spec.deadline_weight,
+        remat=getattr(spec, "remat", False),
     )
     return minimise(objective, w0, maxiter=spec.iterations, step=spec.step, progress=progress)
 

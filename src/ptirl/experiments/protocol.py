@@ -300,11 +300,18 @@ def closed_loop_program(
 
 
 def signal_loop_program(
-    plant: ControlAffinePlant, basis: Any, game: Game, horizon: float, dt: float
+    plant: ControlAffinePlant,
+    basis: Any,
+    game: Game,
+    horizon: float,
+    dt: float,
+    *,
+    remat: bool = False,
 ) -> tuple[int, Callable[..., tuple[jax.Array, jax.Array, jax.Array]]]:
     """:func:`closed_loop_program` with the signals as arguments:
     ``closed_loop(W, x0, attack, disturbance)``, so that each run of a batch can have its
-    own (e.g. :func:`ptirl.experiments.batch.multisine` of traced parameters)."""
+    own (e.g. :func:`ptirl.experiments.batch.multisine` of traced parameters). ``remat``:
+    as in :func:`ptirl.simulate.closed_loop`."""
     check_positive("horizon", horizon)
     check_positive("dt", dt)
     if basis.n_state != plant.n_state:
@@ -342,6 +349,7 @@ def signal_loop_program(
             t0=jnp.zeros(()),
             clock="sum",
             record=record,
+            remat=remat,
         )
         xs, us, rates = res.records
         return jnp.concatenate([x0[None], xs]), us, jnp.sum(rates) * dt

@@ -409,6 +409,13 @@ class ModelBasedSpec(BaseModel):
         "will have) instead of a random state; its attack, its disturbance and the other "
         "draws are unchanged",
     )
+    remat: bool = Field(
+        False,
+        description="recompute the model's RK4 steps in the gradient instead of storing them "
+        "(jax.checkpoint): the same objective and, to rounding, the same gradient, in about "
+        "half the time; off by default because Adam's result moves with the gradient's last "
+        "digits and the published runs were measured without it",
+    )
 
 
 #: ``[learner.search]``: the policy search before the online run, by ``kind``.
