@@ -12,8 +12,9 @@ product at the protocol's own number of draws (reported when ``--starts`` includ
 in proportion, the draws already fill the machine and batching more work per evaluation
 would not be faster. The forward pass alone (the objective's value) and the gradient
 with ``remat`` (the step recomputed in the backward pass instead of stored;
-``[learner.search] remat``) are timed at the first size. Medians of ``--repeat`` calls
-after the first (compiling) one.
+``[learner.search] remat``) are timed at the first size, the two gradients alternating
+(``remat_speedup`` is the ratio of those medians). Medians of ``--repeat`` calls after the
+first (compiling) one.
 
     python benchmarks/bench_model_based.py [--deadline 2.2] [--starts 64 256] [--repeat 3]
         [--tail 2.0] [--pin CPU] [--json FILE]
@@ -22,6 +23,7 @@ after the first (compiling) one.
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -125,10 +127,19 @@ def main() -> None:
             )
             remat = objective(starts, remat=True)  # the `remat` option, in the same run
             remat(w)[1].block_until_ready()
-            report[f"value_and_grad_remat_s_{starts}"] = median_seconds(
-                lambda f=remat: f(w)[1].block_until_ready(), args.repeat
-            )
-            report["remat_speedup"] = seconds / report[f"value_and_grad_remat_s_{starts}"]
+            pairs = []
+            for _ in range(args.repeat):  # alternating, so that a change of load falls on both
+                pairs.append(
+                    [
+                        median_seconds(lambda f=f: f(w)[1].block_until_ready(), 1)
+                        for f in (value_and_grad, remat)
+                    ]
+                )
+            plain_s = statistics.median(p[0] for p in pairs)
+            remat_s = statistics.median(p[1] for p in pairs)
+            report[f"value_and_grad_alternating_s_{starts}"] = plain_s
+            report[f"value_and_grad_remat_s_{starts}"] = remat_s
+            report["remat_speedup"] = plain_s / remat_s
         if starts == spec.starts:  # the protocol's own number of draws
             report["protocol_estimate_s"] = spec.rounds * spec.iterations * seconds
     first = args.starts[0]

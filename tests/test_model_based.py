@@ -18,7 +18,7 @@ from ptirl.experiments.model_based import (
     deadline_share,
     minimise,
 )
-from ptirl.experiments.protocol import closed_loop_costs, sample_ball, signal_loop_program
+from ptirl.experiments.protocol import closed_loop_costs, sample_ball
 from ptirl.experiments.scenario import updated
 from ptirl.game import Game
 from ptirl.learner.model import fit_drift, integral_windows, window_residual
@@ -169,8 +169,8 @@ def test_deadline_objective_with_zero_signals_is_the_measured_cost_with_its_dead
 
 def test_remat_gives_the_same_objective_and_gradient_and_stores_less() -> None:
     """``remat`` (jax.checkpoint of the loop's step) under non-zero attacks and disturbances:
-    the same value, the gradient to rounding, and the compiled gradient keeps fewer bytes
-    of intermediates (what the option is for)."""
+    the same value, the gradient to rounding, and the compiled objective keeps fewer bytes
+    of intermediates (what the option is for, and that ``deadline_objective`` passes it on)."""
     plant, basis, game = _lq_problem()
     rng = np.random.default_rng(2)
     x0s = sample_ball(3, 2, 1.0, rng)
@@ -182,22 +182,40 @@ def test_remat_gives_the_same_objective_and_gradient_and_stores_less() -> None:
     )
     kw = dict(horizon=2.0, dt=0.01, deadline=1.0, r_x=0.1, deadline_weight=3.0)
     w = jnp.array([2.0, 0.5, 2.0])
-    value, grad = deadline_objective(plant, basis, game, x0s, signals, signals, **kw)(w)
-    rvalue, rgrad = deadline_objective(plant, basis, game, x0s, signals, signals, remat=True, **kw)(
-        w
+    plain, remat = (
+        deadline_objective(plant, basis, game, x0s, signals, signals, remat=r, **kw)
+        for r in (False, True)
     )
+    value, grad = plain(w)
+    rvalue, rgrad = remat(w)
     assert float(rvalue) == pytest.approx(float(value), rel=1e-14)
     np.testing.assert_allclose(np.asarray(rgrad), np.asarray(grad), rtol=1e-12, atol=1e-14)
-    stored = []
+    stats = [f.lower(w).compile().memory_analysis() for f in (plain, remat)]
+    if any(m is None for m in stats):  # "None if unavailable" (jax.stages.Compiled)
+        pytest.skip("this JAX build reports no memory analysis")
+    assert stats[1].temp_size_in_bytes < stats[0].temp_size_in_bytes / 2
+
+
+def test_the_search_passes_its_remat_setting_to_the_objective(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from ptirl.experiments import model_based
+
+    seen = []
+
+    def objective(*args, remat, **kw):
+        seen.append(remat)
+        return lambda w: (jnp.sum(w * w), 2 * w)
+
+    monkeypatch.setattr(model_based, "deadline_objective", objective)
+    plant, basis, game = _lq_problem()
+    draws = (np.zeros((1, 2)), None, None)
     for remat in (False, True):
-        _, loop = signal_loop_program(plant, basis, game, 2.0, 0.01, remat=remat)
-
-        def cost(w, loop=loop):
-            return loop(w, jnp.ones(2), lambda t: jnp.zeros(1), lambda t: jnp.zeros(1))[2]
-
-        compiled = jax.jit(jax.grad(cost)).lower(w).compile()
-        stored.append(compiled.memory_analysis().temp_size_in_bytes)
-    assert stored[1] < stored[0] / 2
+        spec = _scenario(remat=remat, iterations=1).learner.search
+        model_based.optimise_policy(
+            plant, basis, game, draws, np.ones(3), spec, deadline=2.2, r_x=0.04
+        )
+    assert seen == [False, True]
 
 
 def test_adam_finds_the_minimum_of_a_quadratic() -> None:

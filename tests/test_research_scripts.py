@@ -81,6 +81,10 @@ SMOKE = {
             r"plant time of the protocol ([0-9.e+]+) s": 1,
         },
     ),
+    "search_sensitivity.py": Smoke(
+        ["--iterations", "3", "--starts", "2"],
+        {r"best objective ([0-9.e+]+)": 3, r"best iterates ([0-9.e+-]+) apart": 2},
+    ),
     "deadline_search.py": Smoke(
         ["--seeds", "0", "--starts", "1", "--iterations", "1", "--form", "log"],
         {NORM: 1, r"starts inside r_x at T_p: ([0-9]+)%": 1},

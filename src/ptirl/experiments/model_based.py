@@ -230,7 +230,7 @@ def optimise_policy(
         deadline=deadline,
         r_x=r_x,
         deadline_weight=spec.deadline_weight,
-        remat=getattr(spec, "remat", False),
+        remat=spec.remat,
     )
     return minimise(objective, w0, maxiter=spec.iterations, step=spec.step, progress=progress)
 

@@ -412,9 +412,9 @@ class ModelBasedSpec(BaseModel):
     remat: bool = Field(
         False,
         description="recompute the model's RK4 steps in the gradient instead of storing them "
-        "(jax.checkpoint): the same objective and, to rounding, the same gradient, in about "
-        "half the time; off by default because Adam's result moves with the gradient's last "
-        "digits and the published runs were measured without it",
+        "(jax.checkpoint): the same objective and, to rounding, the same gradient; off by "
+        "default because Adam's result depends on the gradient's last digits (docs/results.md, "
+        "'The model-based search's gradient')",
     )
 
 

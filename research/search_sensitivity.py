@@ -1,0 +1,126 @@
+"""Research: how far does the model-based search's result move with the last digits of its
+arithmetic? Adam (``ptirl.experiments.model_based.minimise``, the protocol's settings) on
+the protocol's first-round drift model (``examples/model-based.toml``'s scenario at
+``--seed``: its excitation experiments and fit), three times from the model's LQR weights:
+as the protocol runs it, from the start perturbed by a relative ``--eps``, and with
+``remat`` (the same objective, the gradient to rounding). For each pair: the first
+iteration at which the objectives part by more than 1e-6 of their value, how far apart the
+best iterates end, the best objectives and the mean of the last ten.
+
+    python research/search_sensitivity.py [--seed 0] [--iterations 300] [--starts 64]
+        [--eps 1e-15]
+
+Results of the session that wrote it: docs/results.md, "The model-based search's gradient".
+"""
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+import ptirl
+from ptirl.basis import PolynomialBasis
+from ptirl.experiments import build
+from ptirl.experiments.model_based import (
+    bounded_signals,
+    deadline_objective,
+    excitation,
+    minimise,
+    training_draws,
+)
+from ptirl.experiments.references import lqr_weights
+from ptirl.experiments.scenario import updated
+from ptirl.learner.model import fit_drift
+from ptirl.plants.learned import LearnedPlant
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def first_model(sc):
+    """The protocol's first-round drift model of scenario ``sc`` and the objective's
+    ingredients: ``(model, basis, game, draws)``."""
+    built = build.build_scenario(sc)
+    plant, spec = built.plant, sc.learner.search
+    rng = np.random.default_rng(sc.seed)
+    radius = sc.learner.bank.radius
+    data = excitation(plant, spec, radius, np.asarray(built.game.u_bar), rng)
+    features = PolynomialBasis(plant.n_state, degrees=tuple(spec.model_degrees))
+    g, k = plant.input_map, plant.disturbance_map
+    fit = fit_drift(
+        features,
+        g,
+        [(data.X, data.U)],
+        dt=spec.dt,
+        radius=sc.simulation.omega_radius,
+        ridge=spec.ridge,
+    )
+    model = LearnedPlant(fit, g, k, plant.n_state, plant.n_input, plant.n_disturbance)
+    attacks, disturbances, _ = bounded_signals(sc, plant.n_input, plant.n_disturbance)
+    draws = training_draws(spec, plant.n_state, radius, attacks, disturbances, rng)
+    if spec.nominal_start:  # as model_based_search does
+        draws[0][0] = np.asarray(sc.simulation.x0, dtype=np.float64)
+    return model, built.basis, built.game, draws
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--iterations", type=int, default=300)
+    ap.add_argument("--starts", type=int, default=64)
+    ap.add_argument("--eps", type=float, default=1e-15)
+    args = ap.parse_args(argv)
+    sc = ptirl.load_scenario(str(ROOT / "examples" / "model-based.toml"))
+    sc = updated(sc, {"seed": args.seed, "learner": {"search": {"starts": args.starts}}})
+    spec = sc.learner.search
+    model, basis, game, draws = first_model(sc)
+    w0 = np.asarray(lqr_weights(model, basis, game), dtype=np.float64)
+    deadline = sc.design.deadline
+    horizon = round((deadline + spec.tail) / spec.dt) * spec.dt
+
+    def search(start, remat):
+        objective = deadline_objective(
+            model,
+            basis,
+            game,
+            *draws,
+            horizon=horizon,
+            dt=spec.dt,
+            deadline=deadline,
+            r_x=sc.simulation.r_x,
+            deadline_weight=spec.deadline_weight,
+            remat=remat,
+        )
+        values = []
+
+        def recorded(w):
+            v, g = objective(w)
+            values.append(float(v))
+            return v, g
+
+        best = minimise(recorded, start, maxiter=args.iterations, step=spec.step)
+        return best, np.array(values)
+
+    runs = {
+        "as shipped": search(w0, False),
+        f"start x (1 + {args.eps:g})": search(w0 * (1 + args.eps), False),
+        "remat": search(w0, True),
+    }
+    (base, base_values), *_ = runs.values()
+    print(f"seed {args.seed}, {args.starts} draws, {args.iterations} iterations")
+    for name, (best, values) in runs.items():
+        print(
+            f"{name}: best objective {best.fun:.6g}, mean of the last ten {values[-10:].mean():.6g}"
+        )
+    for name, (best, values) in list(runs.items())[1:]:
+        apart = np.abs(values - base_values) > 1e-6 * np.abs(base_values)
+        first = int(np.argmax(apart)) + 1 if apart.any() else None
+        print(
+            f"{name} against as shipped: parts at iteration {first}, best iterates "
+            f"{np.max(np.abs(best.x - base.x)):.3g} apart (largest weight "
+            f"{np.max(np.abs(base.x)):.3g})"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
