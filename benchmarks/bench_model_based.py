@@ -37,12 +37,11 @@ from ptirl.experiments import build
 from ptirl.experiments.model_based import (
     bounded_signals,
     deadline_objective,
+    drift_model,
     excitation,
     training_draws,
 )
 from ptirl.experiments.references import lqr_weights
-from ptirl.learner.model import fit_drift
-from ptirl.plants.learned import LearnedPlant
 from ptirl.studies.paper import scenario_for
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -67,21 +66,8 @@ def main() -> None:
     # the first round's data and fit, as the protocol has them (the plant is only run)
     data = excitation(plant, spec, radius, np.asarray(game.u_bar), rng)
     features = PolynomialBasis(plant.n_state, degrees=tuple(spec.model_degrees))
-    fit = fit_drift(
-        features,
-        plant.input_map,
-        [(data.X, data.U)],
-        dt=spec.dt,
-        radius=sc.simulation.omega_radius,
-        ridge=spec.ridge,
-    )
-    model = LearnedPlant(
-        fit,
-        plant.input_map,
-        plant.disturbance_map,
-        plant.n_state,
-        plant.n_input,
-        plant.n_disturbance,
+    _, model = drift_model(
+        features, plant, [(data.X, data.U)], spec, model_radius=sc.simulation.omega_radius
     )
     attacks, disturbances, _ = bounded_signals(sc, plant.n_input, plant.n_disturbance)
     w = jnp.asarray(lqr_weights(model, basis, game))

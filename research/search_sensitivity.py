@@ -24,41 +24,33 @@ from ptirl.experiments import build
 from ptirl.experiments.model_based import (
     bounded_signals,
     deadline_objective,
+    drift_model,
     excitation,
     minimise,
     training_draws,
 )
 from ptirl.experiments.references import lqr_weights
 from ptirl.experiments.scenario import updated
-from ptirl.learner.model import fit_drift
-from ptirl.plants.learned import LearnedPlant
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def first_model(sc):
     """The protocol's first-round drift model of scenario ``sc`` and the objective's
-    ingredients: ``(model, basis, game, draws)``."""
+    ingredients, drawn as ``model_based_search`` draws them: ``(model, basis, game, draws)``."""
     built = build.build_scenario(sc)
     plant, spec = built.plant, sc.learner.search
     rng = np.random.default_rng(sc.seed)
     radius = sc.learner.bank.radius
     data = excitation(plant, spec, radius, np.asarray(built.game.u_bar), rng)
     features = PolynomialBasis(plant.n_state, degrees=tuple(spec.model_degrees))
-    g, k = plant.input_map, plant.disturbance_map
-    fit = fit_drift(
-        features,
-        g,
-        [(data.X, data.U)],
-        dt=spec.dt,
-        radius=sc.simulation.omega_radius,
-        ridge=spec.ridge,
+    _, model = drift_model(
+        features, plant, [(data.X, data.U)], spec, model_radius=sc.simulation.omega_radius
     )
-    model = LearnedPlant(fit, g, k, plant.n_state, plant.n_input, plant.n_disturbance)
     attacks, disturbances, _ = bounded_signals(sc, plant.n_input, plant.n_disturbance)
-    draws = training_draws(spec, plant.n_state, radius, attacks, disturbances, rng)
-    if spec.nominal_start:  # as model_based_search does
-        draws[0][0] = np.asarray(sc.simulation.x0, dtype=np.float64)
+    draws = training_draws(
+        spec, plant.n_state, radius, attacks, disturbances, rng, x0=sc.simulation.x0
+    )
     return model, built.basis, built.game, draws
 
 

@@ -70,6 +70,7 @@ __all__ = [
     "deadline_objective",
     "deadline_runs",
     "deadline_share",
+    "drift_model",
     "excitation",
     "minimise",
     "model_based_search",
@@ -242,11 +243,32 @@ def training_draws(
     attacks: RandomSignals,
     disturbances: RandomSignals,
     rng: np.random.Generator,
+    x0: Any = None,
 ) -> tuple[np.ndarray, SignalParams, SignalParams]:
     """``spec.starts`` training draws: starts uniform in the ball of ``radius``, an attack
-    and a disturbance each, in this order from ``rng``."""
-    x0 = sample_ball(spec.starts, n_state, radius, rng)
-    return x0, attacks.draw(spec.starts, rng), disturbances.draw(spec.starts, rng)
+    and a disturbance each, in this order from ``rng``. ``x0`` (the run's start) replaces
+    the first start when ``spec.nominal_start``; the draws from ``rng`` are the same."""
+    starts = sample_ball(spec.starts, n_state, radius, rng)
+    if x0 is not None and getattr(spec, "nominal_start", False):
+        starts[0] = np.asarray(x0, dtype=np.float64)
+    return starts, attacks.draw(spec.starts, rng), disturbances.draw(spec.starts, rng)
+
+
+def drift_model(
+    features: Basis,
+    plant: ControlAffinePlant,
+    data: list[tuple[np.ndarray, np.ndarray]],
+    spec: Any,
+    *,
+    model_radius: float,
+) -> tuple[DriftFit, LearnedPlant]:
+    """Step 1 of the module docstring: ``f̂`` fitted with ``features`` to the windows of the
+    experiments ``data`` (pairs ``(X, U)``; ``spec``'s dt and ridge, trusted in the ball of
+    ``model_radius``), and the learned plant with ``plant``'s known g and k. ``plant`` is
+    only asked for its known maps and sizes, never its drift."""
+    g, k = plant.input_map, plant.disturbance_map
+    fit = fit_drift(features, g, data, dt=spec.dt, radius=model_radius, ridge=spec.ridge)
+    return fit, LearnedPlant(fit, g, k, plant.n_state, plant.n_input, plant.n_disturbance)
 
 
 def deadline_runs(
@@ -366,11 +388,9 @@ def model_based_search(
         f"model-based: {spec.excitation_trajectories} excitation experiments of "
         f"{spec.excitation_horizon:g} s"
     )
-    train_x0, train_a, train_d = training_draws(spec, n, radius, attacks, disturbances, rng)
-    if getattr(spec, "nominal_start", False):
-        if x0 is None:
-            raise ValueError("nominal_start needs the run's start x0")
-        train_x0[0] = np.asarray(x0, dtype=np.float64)
+    if getattr(spec, "nominal_start", False) and x0 is None:
+        raise ValueError("nominal_start needs the run's start x0")
+    train_x0, train_a, train_d = training_draws(spec, n, radius, attacks, disturbances, rng, x0=x0)
     features = PolynomialBasis(n, degrees=tuple(spec.model_degrees))
 
     def policy(w: np.ndarray) -> Callable[[jax.Array], jax.Array]:
@@ -382,8 +402,7 @@ def model_based_search(
     w: np.ndarray | None = None
     start: np.ndarray | None = None
     for r in range(spec.rounds):
-        fit = fit_drift(features, g, data, dt=dt, radius=model_radius, ridge=spec.ridge)
-        model = LearnedPlant(fit, g, k, n, plant.n_input, plant.n_disturbance)
+        fit, model = drift_model(features, plant, data, spec, model_radius=model_radius)
         if w is None:  # the LQR weights of the model's linearisation
             w = start = np.asarray(lqr_weights(model, basis, game), dtype=np.float64)
         sol = optimise_policy(
