@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 import ptirl
 from ptirl.basis import PolynomialBasis
@@ -383,7 +384,7 @@ class _Drawn(Exception):
 
 
 @pytest.mark.slow
-def test_the_nominal_start_replaces_the_first_training_start_only(
+def test_the_nominal_start_replaces_the_first_nominal_draws_training_starts_only(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     from ptirl.experiments import model_based
@@ -394,21 +395,32 @@ def test_the_nominal_start_replaces_the_first_training_start_only(
 
     monkeypatch.setattr(model_based, "optimise_policy", optimise)
     drawn = {}
-    for nominal in (False, True):
-        sc = _scenario(starts=5, excitation_trajectories=4, nominal_start=nominal)
+    for nominal, count in ((False, 3), (True, 1), (True, 3)):
+        sc = _scenario(
+            starts=5, excitation_trajectories=4, nominal_start=nominal, nominal_draws=count
+        )
         sc = updated(sc, {"learner": {"bank": {"windows": 250}}})
         with pytest.raises(RunFailed) as failed:
             ptirl.prepare(sc)
         cause = failed.value.__cause__
         assert isinstance(cause, _Drawn), cause
-        drawn[nominal] = cause.args[0]
-    (x_rand, a_rand, d_rand), (x_nom, a_nom, d_nom) = drawn[False], drawn[True]
-    np.testing.assert_array_equal(x_nom[0], sc.simulation.x0)
-    assert not np.allclose(x_rand[0], sc.simulation.x0)
-    np.testing.assert_array_equal(x_nom[1:], x_rand[1:])
-    for got, want in ((a_nom, a_rand), (d_nom, d_rand)):
-        for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
-            np.testing.assert_array_equal(g, w)
+        drawn[nominal, count] = cause.args[0]
+    x_rand, a_rand, d_rand = drawn[False, 3]  # nominal_draws alone changes nothing
+    assert not np.any(np.all(x_rand == np.asarray(sc.simulation.x0), axis=1))
+    for count in (1, 3):
+        x_nom, a_nom, d_nom = drawn[True, count]
+        np.testing.assert_array_equal(x_nom[:count], np.tile(sc.simulation.x0, (count, 1)))
+        np.testing.assert_array_equal(x_nom[count:], x_rand[count:])
+        for got, want in ((a_nom, a_rand), (d_nom, d_rand)):
+            for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+                np.testing.assert_array_equal(g, w)
+    # each nominal draw has its own attack: the signals of the first draws differ
+    assert not np.allclose(jax.tree.leaves(a_rand)[0][0], jax.tree.leaves(a_rand)[0][1])
+
+
+def test_nominal_draws_cannot_exceed_the_training_draws() -> None:
+    with pytest.raises(ValidationError, match="nominal_draws = 9 exceeds starts = 8"):
+        _scenario(starts=8, nominal_start=True, nominal_draws=9)
 
 
 def test_the_example_scenario_is_the_model_based_protocol() -> None:

@@ -247,10 +247,11 @@ def training_draws(
 ) -> tuple[np.ndarray, SignalParams, SignalParams]:
     """``spec.starts`` training draws: starts uniform in the ball of ``radius``, an attack
     and a disturbance each, in this order from ``rng``. ``x0`` (the run's start) replaces
-    the first start when ``spec.nominal_start``; the draws from ``rng`` are the same."""
+    the first ``spec.nominal_draws`` starts when ``spec.nominal_start``; the draws from
+    ``rng`` are the same."""
     starts = sample_ball(spec.starts, n_state, radius, rng)
     if x0 is not None and getattr(spec, "nominal_start", False):
-        starts[0] = np.asarray(x0, dtype=np.float64)
+        starts[: getattr(spec, "nominal_draws", 1)] = np.asarray(x0, dtype=np.float64)
     return starts, attacks.draw(spec.starts, rng), disturbances.draw(spec.starts, rng)
 
 
@@ -371,7 +372,7 @@ def model_based_search(
     (:class:`ptirl.experiments.scenario.ModelBasedSpec`). ``plant`` is only *run*
     (experiments: states in, inputs out); its drift is never read. ``radius``: the ball of
     the starts; ``model_radius``: where the fit is trusted (``Ω``). Draws come from ``rng``
-    in a fixed order. ``x0``: the run's start, the first training start when
+    in a fixed order. ``x0``: the run's start, the first ``spec.nominal_draws`` training starts when
     ``spec.nominal_start``."""
     t_wall = time.perf_counter()
     n, dt = plant.n_state, spec.dt

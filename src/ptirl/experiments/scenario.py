@@ -405,9 +405,14 @@ class ModelBasedSpec(BaseModel):
     )
     nominal_start: bool = Field(
         False,
-        description="the first training draw starts from simulation.x0 (the start the run "
-        "will have) instead of a random state; its attack, its disturbance and the other "
-        "draws are unchanged",
+        description="the first nominal_draws training draws start from simulation.x0 (the "
+        "start the run will have) instead of a random state; their attacks, their "
+        "disturbances and the other draws are unchanged",
+    )
+    nominal_draws: Annotated[int, Field(ge=1, le=4096)] = Field(
+        1,
+        description="with nominal_start: how many of the training draws start from "
+        "simulation.x0, each with its own random attack and disturbance; in [1, starts]",
     )
     remat: bool = Field(
         False,
@@ -416,6 +421,15 @@ class ModelBasedSpec(BaseModel):
         "default because Adam's result depends on the gradient's last digits (docs/results.md, "
         "'The model-based search's gradient')",
     )
+
+    @model_validator(mode="after")
+    def _nominal_within_starts(self) -> ModelBasedSpec:
+        if self.nominal_draws > self.starts:
+            raise ValueError(
+                f"nominal_draws = {self.nominal_draws} exceeds starts = {self.starts}: at most "
+                "every training draw can start from simulation.x0"
+            )
+        return self
 
 
 #: ``[learner.search]``: the policy search before the online run, by ``kind``.

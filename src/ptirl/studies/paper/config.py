@@ -33,6 +33,7 @@ __all__ = [
     "METHODS",
     "MODEL_BASED_BANK_WINDOWS",
     "MODEL_BASED_DEADLINE_WEIGHT",
+    "MODEL_BASED_NOMINAL_DRAWS",
     "MULTI_IC_PROTOCOLS",
     "NEAR_BOUND",
     "NOMINAL_LEVEL",
@@ -108,6 +109,11 @@ MODEL_BASED_DEADLINE_WEIGHT = 10.0
 #: Bank windows of the ``model-based`` protocol: the stack's σ_min under the found policy was
 #: 0.0276 from 600 windows at seed 0 (below σ_req = 0.03); the stack keeps the best 200.
 MODEL_BASED_BANK_WINDOWS = 1500
+#: Training draws of the ``model-based`` protocol that start from the run's own start, each
+#: with its own random attack and disturbance (``learner.search.nominal_draws``, of 64): an
+#: eighth of the objective on the start the designer knows, under attacks it does not. Fixed
+#: before it was measured (docs/results.md, "The deadline delivered").
+MODEL_BASED_NOMINAL_DRAWS = 8
 #: The deadline of the scenario the baselines run under. Their gains and costs do not depend
 #: on T_p, so the same run gives their rows at every deadline (``runner.at_deadline``); their
 #: warm start is then bit for bit PT-IRL's at this deadline.
@@ -285,8 +291,9 @@ PROTOCOLS: dict[str, Protocol] = {
         "model fitted to measured windows (integral form, known g, no f), the critic's policy "
         "optimised on it for the deadline (the game's cost plus "
         f"{MODEL_BASED_DEADLINE_WEIGHT:g} ∫_{{T_p}}^{{T_p+2}} log(1 + ‖x‖²/r_x²) dt) over 64 "
-        "training draws (the run's start and 63 random starts, each with a random attack and "
-        "disturbance within ā, d̄; nominal_start), two rounds of fit → "
+        f"training draws ({MODEL_BASED_NOMINAL_DRAWS} from the run's start and "
+        f"{64 - MODEL_BASED_NOMINAL_DRAWS} random starts, each with its own random attack and "
+        "disturbance within ā, d̄; nominal_start, nominal_draws), two rounds of fit → "
         "optimise → closed-loop experiments on the plant; on the basis quadratic + ‖x‖ + "
         "‖x‖^1.5 + the cones of the sliding variables v_i + c q_i, c from the deadline "
         "(examples/model-based.toml). The found policy acts for the whole run while the "
@@ -299,6 +306,9 @@ PROTOCOLS: dict[str, Protocol] = {
                 "kind": "model-based",
                 "deadline_weight": MODEL_BASED_DEADLINE_WEIGHT,
                 "nominal_start": True,
+                "nominal_draws": MODEL_BASED_NOMINAL_DRAWS,
+                # the gradient recomputed, not stored: 1.6x faster (docs/results.md)
+                "remat": True,
             },
             # under the stiffer found policy 600 windows gave σ_min = 0.028 < σ_req = 0.03
             "bank": {"windows": MODEL_BASED_BANK_WINDOWS},
@@ -336,8 +346,14 @@ MULTI_IC_PROTOCOLS = (HEADLINE_PROTOCOL, "deadline-search", DEADLINE_PROTOCOL)
 QUICK_LEARNER = {"bank": {"windows": 250}, "warm_start": {"rounds": 1}}
 QUICK_PI_ROUNDS = 1
 QUICK_SEARCH_ITERATIONS = 8
-#: ``--quick``'s smaller model-based protocol (training draws, experiments per round).
-QUICK_MODEL_BASED = {"starts": 8, "rollouts": 4, "excitation_trajectories": 8}
+#: ``--quick``'s smaller model-based protocol (training draws, of them from the run's start
+#: the same eighth as the full one, experiments per round).
+QUICK_MODEL_BASED = {
+    "starts": 8,
+    "nominal_draws": 1,
+    "rollouts": 4,
+    "excitation_trajectories": 8,
+}
 QUICK_SIMULATION = {"horizon": 10.0, "dt": 2e-3}
 
 #: Design variants run by ``--variants`` at ``T_p = 2.2`` (PT-IRL, nominal x0):
