@@ -2,13 +2,14 @@
 arithmetic? Adam (``ptirl.experiments.model_based.minimise``, the protocol's settings) on
 the protocol's first-round drift model (``examples/model-based.toml``'s scenario at
 ``--seed``: its excitation experiments and fit), three times from the model's LQR weights:
-as the protocol runs it, from the start perturbed by a relative ``--eps``, and with
-``remat`` (the same objective, the gradient to rounding). For each pair: the first
-iteration at which the objectives part by more than 1e-6 of their value, how far apart the
-best iterates end, the best objectives and the mean of the last ten.
+with the gradient's intermediates stored (``remat = false``), from the start perturbed by a
+relative ``--eps``, and with ``remat`` (the same objective, the gradient to rounding). For
+each pair: the first iteration at which the objectives part by more than 1e-6 of their
+value, how far apart the best iterates end, the best objectives and the mean of the last
+ten.
 
     python research/search_sensitivity.py [--seed 0] [--iterations 300] [--starts 64]
-        [--eps 1e-15]
+        [--eps 1e-15] [--nominal-draws 1]
 
 Results of the session that wrote it: docs/results.md, "The model-based search's gradient".
 """
@@ -60,9 +61,16 @@ def main(argv=None) -> int:
     ap.add_argument("--iterations", type=int, default=300)
     ap.add_argument("--starts", type=int, default=64)
     ap.add_argument("--eps", type=float, default=1e-15)
+    ap.add_argument(
+        "--nominal-draws",
+        type=int,
+        default=1,
+        help="training draws from the run's start (1: the protocol of the documented numbers)",
+    )
     args = ap.parse_args(argv)
     sc = ptirl.load_scenario(str(ROOT / "examples" / "model-based.toml"))
-    sc = updated(sc, {"seed": args.seed, "learner": {"search": {"starts": args.starts}}})
+    search_update = {"starts": args.starts, "nominal_draws": min(args.nominal_draws, args.starts)}
+    sc = updated(sc, {"seed": args.seed, "learner": {"search": search_update}})
     spec = sc.learner.search
     model, basis, game, draws = first_model(sc)
     w0 = np.asarray(lqr_weights(model, basis, game), dtype=np.float64)
@@ -93,7 +101,7 @@ def main(argv=None) -> int:
         return best, np.array(values)
 
     runs = {
-        "as shipped": search(w0, False),
+        "stored gradient": search(w0, False),
         f"start x (1 + {args.eps:g})": search(w0 * (1 + args.eps), False),
         "remat": search(w0, True),
     }
@@ -107,7 +115,7 @@ def main(argv=None) -> int:
         apart = np.abs(values - base_values) > 1e-6 * np.abs(base_values)
         first = int(np.argmax(apart)) + 1 if apart.any() else None
         print(
-            f"{name} against as shipped: parts at iteration {first}, best iterates "
+            f"{name} against the stored gradient: parts at iteration {first}, best iterates "
             f"{np.max(np.abs(best.x - base.x)):.3g} apart (largest weight "
             f"{np.max(np.abs(base.x)):.3g})"
         )
