@@ -7,7 +7,8 @@ The scenario is the paper study's ``model-based`` protocol at ``--deadline`` (2.
 T_p + 2 s (1050 steps at 2.2 s, 3000 at 10 s), the mean over the training draws of the
 game's cost and the deadline term. The protocol runs ``rounds × iterations`` (2 × 300) such
 evaluations on the model, which is most of its wall time; ``protocol_estimate_s`` is that
-product at the protocol's own number of draws (reported when ``--starts`` includes it).
+product at the protocol's own number of draws and with its own gradient (``remat``: reported
+when ``--starts`` begins with that number; otherwise when it includes it).
 ``--starts`` times it for several numbers of draws (64 is the protocol's): if the time grows
 in proportion, the draws already fill the machine and batching more work per evaluation
 would not be faster. The forward pass alone (the objective's value) and the gradient
@@ -126,8 +127,10 @@ def main() -> None:
             report[f"value_and_grad_alternating_s_{starts}"] = plain_s
             report[f"value_and_grad_remat_s_{starts}"] = remat_s
             report["remat_speedup"] = plain_s / remat_s
-        if starts == spec.starts:  # the protocol's own number of draws
-            report["protocol_estimate_s"] = spec.rounds * spec.iterations * seconds
+        if starts == spec.starts:  # the protocol's own number of draws, with its gradient
+            timed = report.get(f"value_and_grad_remat_s_{starts}") if spec.remat else seconds
+            if timed is not None:
+                report["protocol_estimate_s"] = spec.rounds * spec.iterations * timed
     first = args.starts[0]
     for starts in args.starts[1:]:
         report[f"time_ratio_{starts}_over_{first}"] = (

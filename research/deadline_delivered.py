@@ -7,7 +7,8 @@ draws (starts uniform in ‖x0‖ ≤ 1.94, random attacks and disturbances with
 bounds, the sweep's own generator), horizon T_p + 2, so a run *meets* T_p when ‖x(t)‖ ≤ r_x
 on [T_p, T_p + 2]. The ceiling is the same objective optimised with the true drift (a
 reference, as in ``ptirl.experiments.references``: it uses f) from the LQR weights of the true
-model, on training draws of the same kind and number (their own generator), evaluated on the
+model, on as many training draws, all random (none from the run's start; their own
+generator), evaluated on the
 same held-out draws by direct rollouts, with the learned weights evaluated the same way beside
 it (a check against the sweep's number).
 

@@ -421,6 +421,7 @@ def test_the_nominal_start_replaces_the_first_nominal_draws_training_starts_only
 def test_nominal_draws_cannot_exceed_the_training_draws() -> None:
     with pytest.raises(ValidationError, match="nominal_draws = 9 exceeds starts = 8"):
         _scenario(starts=8, nominal_start=True, nominal_draws=9)
+    assert _scenario(starts=8, nominal_draws=9).learner.search.nominal_draws == 9  # unused
 
 
 def test_the_example_scenario_is_the_model_based_protocol() -> None:

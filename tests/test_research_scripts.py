@@ -69,6 +69,8 @@ SMOKE = {
             "--set",
             "starts=2",
             "--set",
+            "nominal_draws=1",
+            "--set",
             "rollouts=1",
             "--set",
             "excitation_trajectories=4",

@@ -417,14 +417,14 @@ class ModelBasedSpec(BaseModel):
     remat: bool = Field(
         False,
         description="recompute the model's RK4 steps in the gradient instead of storing them "
-        "(jax.checkpoint): the same objective and, to rounding, the same gradient; off by "
-        "default because Adam's result depends on the gradient's last digits (docs/results.md, "
-        "'The model-based search's gradient')",
+        "(jax.checkpoint): the same objective and, to rounding, the same gradient, faster; the "
+        "default is off so that a scenario keeps its numbers, since Adam's result depends on "
+        "the gradient's last digits (docs/results.md, 'The model-based search's gradient')",
     )
 
     @model_validator(mode="after")
     def _nominal_within_starts(self) -> ModelBasedSpec:
-        if self.nominal_draws > self.starts:
+        if self.nominal_start and self.nominal_draws > self.starts:
             raise ValueError(
                 f"nominal_draws = {self.nominal_draws} exceeds starts = {self.starts}: at most "
                 "every training draw can start from simulation.x0"
