@@ -7,8 +7,9 @@ The scenario is the paper study's ``model-based`` protocol at ``--deadline`` (2.
 T_p + 2 s (1050 steps at 2.2 s, 3000 at 10 s), the mean over the training draws of the
 game's cost and the deadline term. The protocol runs ``rounds × iterations`` (2 × 300) such
 evaluations on the model, which is most of its wall time; ``protocol_estimate_s`` is that
-product at the protocol's own number of draws and with its own gradient (``remat``: reported
-when ``--starts`` begins with that number; otherwise when it includes it).
+product at the protocol's own number of draws and with its own gradient (reported when
+``--starts`` includes that number; with the protocol's ``remat``, only when it comes first,
+where the ``remat`` gradient is timed).
 ``--starts`` times it for several numbers of draws (64 is the protocol's): if the time grows
 in proportion, the draws already fill the machine and batching more work per evaluation
 would not be faster. The forward pass alone (the objective's value) and the gradient

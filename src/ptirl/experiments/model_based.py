@@ -372,8 +372,8 @@ def model_based_search(
     (:class:`ptirl.experiments.scenario.ModelBasedSpec`). ``plant`` is only *run*
     (experiments: states in, inputs out); its drift is never read. ``radius``: the ball of
     the starts; ``model_radius``: where the fit is trusted (``Ω``). Draws come from ``rng``
-    in a fixed order. ``x0``: the run's start, the first ``spec.nominal_draws`` training starts when
-    ``spec.nominal_start``."""
+    in a fixed order. ``x0``: the run's start, the first ``spec.nominal_draws`` training
+    starts when ``spec.nominal_start``."""
     t_wall = time.perf_counter()
     n, dt = plant.n_state, spec.dt
     u_bar = np.asarray(game.u_bar, dtype=np.float64)
