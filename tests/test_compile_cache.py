@@ -4,17 +4,31 @@ number."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jax.experimental.compilation_cache import compilation_cache as cc
 
 from ptirl.cli import main
 from ptirl.compile_cache import compilation_cache, user_cache_dir
 from ptirl.experiments.scenario import scenario_to_toml, validate_scenario
 from tests_support import linear_scenario_dict
+
+
+@pytest.fixture(autouse=True)
+def _without_the_shared_cache() -> Iterator[None]:
+    """These tests see JAX as a user without a configured cache does: the test run's shared
+    cache (``tests/conftest.py``) is off while they run."""
+    shared = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", None)
+    cc.reset_cache()
+    yield
+    jax.config.update("jax_compilation_cache_dir", shared)
+    cc.reset_cache()
 
 
 def _small_toml() -> str:
