@@ -17,27 +17,30 @@ settings.register_profile("explore", deadline=None, print_blob=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
-#: Programs that compile faster than this are not written to the tests' shared cache.
-SHARED_CACHE_MIN_COMPILE_S = 0.2
+#: Programs that compile faster than this are not written to the tests' cache.
+CACHE_MIN_COMPILE_S = 0.2
 
 
 @pytest.fixture(scope="session", autouse=True)
-def _shared_compilation_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """One persistent compilation cache for the whole test run, shared by its xdist
-    workers: a program that one test compiled (a closed loop, a bank, a search's
-    experiments) is loaded, not compiled again, by every later test and by the commands
-    they run, which find the cache configured and use it. The cache changes no number
+def _process_compilation_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """One persistent compilation cache for each test process (each xdist worker): a
+    program that one test compiled (a closed loop, a bank, a search's experiments) is
+    loaded, not compiled again, by every later test of the process and by the commands
+    they run in it (``main([...])``, and the worker processes of ``reproduce``), which find
+    the cache configured and use it, ``--no-cache`` or not. Commands run as subprocesses
+    keep their own ``PTIRL_CACHE_DIR`` (below). The cache changes no number
     (``tests/test_compile_cache.py`` checks it and switches this cache off for its own
-    tests); it only shortens the run. The user's cache directory is never touched."""
+    tests); it only shortens the run. Not shared between xdist workers: JAX writes an
+    entry in place, without a lock, so another process could read it half-written. The
+    user's cache directory is never touched."""
     import jax
     from jax.experimental.compilation_cache import compilation_cache as cc
 
-    base = tmp_path_factory.getbasetemp()
-    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
     keys = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs")
     before = {key: getattr(jax.config, key) for key in keys}
-    jax.config.update("jax_compilation_cache_dir", str(root / "shared-compilation-cache"))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", SHARED_CACHE_MIN_COMPILE_S)
+    path = tmp_path_factory.getbasetemp() / "process-compilation-cache"  # one per worker
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
     cc.reset_cache()  # programs compiled while the test files were imported came before it
     yield
     for key, value in before.items():
@@ -66,7 +69,8 @@ def _own_compilation_cache(
 ) -> None:
     """Each test's ``PTIRL_CACHE_DIR`` is a directory of its own (created only if a command
     uses it), so that nothing is written to the user's cache directory; the commands use it
-    where a test switches the shared cache above off (``tests/test_compile_cache.py``)."""
+    where a test switches the process's cache above off (``tests/test_compile_cache.py``)
+    and when they run as subprocesses."""
     digest = hashlib.sha256(request.node.nodeid.encode()).hexdigest()[:16]
     base = tmp_path_factory.getbasetemp() / "compilation-caches"
     monkeypatch.setenv("PTIRL_CACHE_DIR", str(base / digest))

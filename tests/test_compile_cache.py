@@ -20,8 +20,8 @@ from tests_support import linear_scenario_dict
 
 
 @pytest.fixture(autouse=True)
-def _without_the_shared_cache() -> Iterator[None]:
-    """These tests see JAX as a user without a configured cache does: the test run's shared
+def _without_the_tests_cache() -> Iterator[None]:
+    """These tests see JAX as a user without a configured cache does: the test process's
     cache (``tests/conftest.py``) is off while they run."""
     shared = jax.config.jax_compilation_cache_dir
     jax.config.update("jax_compilation_cache_dir", None)
