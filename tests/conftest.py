@@ -41,7 +41,7 @@ def _process_compilation_cache(tmp_path_factory: pytest.TempPathFactory) -> Iter
     path = tmp_path_factory.getbasetemp() / "process-compilation-cache"  # one per worker
     jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
-    cc.reset_cache()  # programs compiled while the test files were imported came before it
+    cc.reset_cache()  # JAX reads the directory afresh at the next compile
     yield
     for key, value in before.items():
         jax.config.update(key, value)

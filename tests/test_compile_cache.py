@@ -23,11 +23,11 @@ from tests_support import linear_scenario_dict
 def _without_the_tests_cache() -> Iterator[None]:
     """These tests see JAX as a user without a configured cache does: the test process's
     cache (``tests/conftest.py``) is off while they run."""
-    shared = jax.config.jax_compilation_cache_dir
+    configured = jax.config.jax_compilation_cache_dir
     jax.config.update("jax_compilation_cache_dir", None)
     cc.reset_cache()
     yield
-    jax.config.update("jax_compilation_cache_dir", shared)
+    jax.config.update("jax_compilation_cache_dir", configured)
     cc.reset_cache()
 
 
