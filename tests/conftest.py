@@ -17,10 +17,6 @@ settings.register_profile("explore", deadline=None, print_blob=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
-#: Programs that compile faster than this are not written to the tests' cache.
-CACHE_MIN_COMPILE_S = 0.2
-
-
 @pytest.fixture(scope="session", autouse=True)
 def _process_compilation_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
     """One persistent compilation cache for each test process (each xdist worker): a
@@ -28,24 +24,16 @@ def _process_compilation_cache(tmp_path_factory: pytest.TempPathFactory) -> Iter
     loaded, not compiled again, by every later test of the process and by the commands
     they run in it (``main([...])``, and the worker processes of ``reproduce``), which find
     the cache configured and use it, ``--no-cache`` or not. Commands run as subprocesses
-    keep their own ``PTIRL_CACHE_DIR`` (below). The cache changes no number
-    (``tests/test_compile_cache.py`` checks it and switches this cache off for its own
-    tests); it only shortens the run. Not shared between xdist workers: JAX writes an
+    keep their own ``PTIRL_CACHE_DIR`` (below). It is the commands' own
+    :func:`ptirl.compile_cache.compilation_cache`, for the whole session. The cache changes
+    no number (``tests/test_compile_cache.py`` checks it and switches this cache off for its
+    own tests); it only shortens the run. Not shared between xdist workers: JAX writes an
     entry in place, without a lock, so another process could read it half-written. The
     user's cache directory is never touched."""
-    import jax
-    from jax.experimental.compilation_cache import compilation_cache as cc
+    from ptirl.compile_cache import compilation_cache
 
-    keys = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs")
-    before = {key: getattr(jax.config, key) for key in keys}
-    path = tmp_path_factory.getbasetemp() / "process-compilation-cache"  # one per worker
-    jax.config.update("jax_compilation_cache_dir", str(path))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
-    cc.reset_cache()  # JAX reads the directory afresh at the next compile
-    yield
-    for key, value in before.items():
-        jax.config.update(key, value)
-    cc.reset_cache()
+    with compilation_cache(tmp_path_factory.getbasetemp() / "process-compilation-cache"):
+        yield
 
 
 @pytest.fixture(scope="session", autouse=True)
